@@ -1,0 +1,165 @@
+// Google Benchmark figures for the numerical core: one EFE evaluation with
+// gradient (and how many heap allocations it makes), one planning step of
+// the paper's experiment, the whole experiment, and the Figure 2 landscape;
+// with their growth in horizon and state dimension.
+#include <benchmark/benchmark.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <vector>
+
+#include "efeplan/planner.hpp"
+#include "efeplan/presets.hpp"
+
+// Every heap allocation in the process goes through malloc (operator new,
+// Eigen's aligned_malloc, std::vector); counting it around the measured calls
+// shows that an EFE evaluation allocates nothing.
+extern "C" void* __libc_malloc(size_t size);
+static std::atomic<bool> g_counting{false};
+static std::atomic<long> g_allocations{0};
+extern "C" void* malloc(size_t size) {
+  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+  return __libc_malloc(size);
+}
+
+namespace {
+
+using namespace efeplan;
+
+// A chain of k integrators in the plane: state [p, v, a, ...] (D_x = 2k),
+// the control drives the last derivative; k = 2 is the paper's double
+// integrator.
+Model chain_model(int k) {
+  Model m = presets::kouw2024().model;
+  if (k == 2) return m;
+  const int dx = 2 * k;
+  const double dt = 0.5;
+  m.dynamics.A = StateMat::Identity(dx, dx);
+  for (int i = 0; i + 2 < dx; ++i) m.dynamics.A(i, i + 2) = dt;
+  m.dynamics.B = InputMat::Zero(dx, 2);
+  m.dynamics.B(dx - 2, 0) = m.dynamics.B(dx - 1, 1) = dt;
+  m.dynamics.Q = StateMat::Identity(dx, dx) * 1e-3;
+  return m;
+}
+
+Gaussian belief_for(int dx) {
+  Gaussian b;
+  b.mean = StateVec::Zero(dx);
+  b.mean(1) = -1.0;
+  b.cov = StateMat::Identity(dx, dx) * 0.5;
+  return b;
+}
+
+const char* kAgents[] = {"EFE1", "EFE2", "EFER", "EFEU", "MPC"};
+
+// args: agent index, horizon, D_x / 2
+void BM_EfeGradient(benchmark::State& state) {
+  const std::string name = kAgents[state.range(0)];
+  const int T = static_cast<int>(state.range(1));
+  const Model model = chain_model(static_cast<int>(state.range(2)));
+  const Scenario sc = presets::kouw2024();
+  Agent agent = presets::kouw2024_agent(name);
+  if (name == "MPC") {
+    agent.objective.cost_matrix = StateMat::Zero(model.state_dim(), model.state_dim());
+    agent.objective.cost_matrix(0, 0) = agent.objective.cost_matrix(1, 1) = 1.0;
+    agent.objective.goal_state = StateVec::Zero(model.state_dim());
+    agent.objective.goal_state(1) = 1.0;
+  }
+  EfeEvaluator ev(model, belief_for(model.state_dim()), sc.goal, agent.objective, T);
+  if (!ev.status().ok()) {
+    state.SkipWithError(ev.status().message.c_str());
+    return;
+  }
+  std::vector<double> u(static_cast<size_t>(T * 2)), g(u.size());
+  for (size_t i = 0; i < u.size(); ++i) u[i] = 0.3 * std::sin(1.0 + static_cast<double>(i));
+  double total = 0;
+  g_allocations = 0;
+  g_counting = true;
+  long evals = 0;
+  for (auto _ : state) {
+    const Status st = ev.evaluate(u.data(), g.data(), total);
+    benchmark::DoNotOptimize(st);
+    benchmark::DoNotOptimize(total);
+    ++evals;
+  }
+  g_counting = false;
+  state.counters["allocs_per_eval"] = static_cast<double>(g_allocations.load()) / static_cast<double>(evals);
+  state.SetLabel(name + " T=" + std::to_string(T) + " Dx=" + std::to_string(model.state_dim()));
+}
+BENCHMARK(BM_EfeGradient)
+    ->ArgsProduct({{0, 1, 2, 3, 4}, {5}, {2}})
+    ->ArgsProduct({{1}, {1, 10, 20, 50}, {2}})
+    ->ArgsProduct({{1, 3}, {5}, {3, 4, 6}});
+
+// One planning step of the paper's experiment: args agent, and which belief
+// (0: the first step; 1: mid-course, the belief after 10 steps of an EFE2 trial).
+void BM_PlanStep(benchmark::State& state) {
+  const std::string name = kAgents[state.range(0)];
+  const Scenario sc = presets::kouw2024();
+  const Agent agent = presets::kouw2024_agent(name);
+  Gaussian belief = sc.initial_belief;
+  if (state.range(1) == 1) {
+    Scenario s10 = sc;
+    s10.steps = 10;
+    Trial tr;
+    simulate_trial(s10, presets::kouw2024_agent("EFE2"), 7, tr);
+    belief = tr.estimates.back();
+  }
+  double evals = 0;
+  long n = 0;
+  for (auto _ : state) {
+    PlanResult r;
+    const Status st = plan(sc.model, belief, sc.goal, agent.objective, sc.plan, r);
+    if (!st.ok()) {
+      state.SkipWithError(st.message.c_str());
+      return;
+    }
+    evals += r.evaluations;
+    ++n;
+  }
+  state.counters["evaluations"] = evals / static_cast<double>(n);
+  state.SetLabel(name + (state.range(1) == 1 ? " mid-course" : " first step"));
+}
+BENCHMARK(BM_PlanStep)->ArgsProduct({{0, 1, 2, 3}, {0, 1}})->Unit(benchmark::kMicrosecond);
+
+// The paper's experiment: repetitions x (EFE1, EFE2, EFER) x 30 steps on
+// every core. arg: repetitions.
+void BM_Experiment(benchmark::State& state) {
+  const Scenario sc = presets::kouw2024();
+  const auto agents = presets::kouw2024_agents();
+  MonteCarloOptions opt;
+  opt.repetitions = static_cast<int>(state.range(0));
+  opt.seed = 1;
+  for (auto _ : state) {
+    MonteCarloResult r;
+    const Status st = run_monte_carlo(sc, agents, opt, r);
+    if (!st.ok()) {
+      state.SkipWithError(st.message.c_str());
+      return;
+    }
+    benchmark::DoNotOptimize(r.summaries);
+  }
+  state.counters["planning_steps"] = static_cast<double>(opt.repetitions * 3 * sc.steps);
+}
+BENCHMARK(BM_Experiment)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+// Figure 2: 100 x 100 grid x 4 objectives (arg: points per axis).
+void BM_Landscape(benchmark::State& state) {
+  presets::Figure2 f = presets::figure2();
+  f.x.n = f.y.n = static_cast<int>(state.range(0));
+  for (auto _ : state) {
+    Landscape out;
+    const Status st = compute_landscape(f.model, f.goal, f.cov, f.base_state, f.x, f.y,
+                                        f.objectives, out);
+    if (!st.ok()) {
+      state.SkipWithError(st.message.c_str());
+      return;
+    }
+    benchmark::DoNotOptimize(out.layers);
+  }
+}
+BENCHMARK(BM_Landscape)->Arg(50)->Arg(100)->Arg(200)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

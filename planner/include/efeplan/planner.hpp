@@ -1,0 +1,49 @@
+// The MAP control sequence of Eq. (MAP): argmin over the box of
+// sum_t J_t(u_t) - ln p(u_t), by a gradient-based NLopt algorithm on the
+// exact gradient of the expected free energy.
+#pragma once
+
+#include <atomic>
+#include <optional>
+
+#include "efeplan/efe.hpp"
+#include "efeplan/optimizer.hpp"
+
+namespace efeplan {
+
+// Box bounds per control component, the same for every step.
+struct ControlBounds {
+  ControlVec lower;
+  ControlVec upper;
+  [[nodiscard]] Status validate(int du) const;
+  static ControlBounds symmetric(int du, double limit);
+};
+
+struct PlanOptions {
+  int horizon = 5;
+  ControlBounds bounds = ControlBounds::symmetric(2, 1.0);
+  SolverOptions solver;
+  // Starting controls (horizon x D_u); zeros when absent.
+  std::optional<Eigen::MatrixXd> initial_controls;
+};
+
+struct PlanResult {
+  Eigen::MatrixXd controls;   // horizon x D_u
+  Eigen::MatrixXd gradient;   // d EFE / d controls at the plan
+  EfeBreakdown efe;
+  SolverStatus solver_status = SolverStatus::kFailure;
+  std::string solver_message;
+  int evaluations = 0;
+  double time_ms = 0;
+  [[nodiscard]] bool converged() const { return solver_status == SolverStatus::kConverged; }
+};
+
+// Status is not ok for invalid inputs or when no usable plan was found.
+Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
+            const Objective& objective, const PlanOptions& options, PlanResult& out,
+            const std::atomic<bool>* cancel = nullptr);
+
+// The receding-horizon warm start: drop the first row, repeat the last one.
+Eigen::MatrixXd shift_plan(const Eigen::MatrixXd& controls);
+
+}  // namespace efeplan
