@@ -1,2 +1,6 @@
 add_executable(efeplan-demo demo.cpp)
 target_link_libraries(efeplan-demo PRIVATE efeplan::planner efeplan::warnings)
+add_executable(efeplan-ut-report ut_report.cpp)
+target_link_libraries(efeplan-ut-report PRIVATE efeplan::planner efeplan::warnings)
+add_executable(efeplan-figures figures.cpp)
+target_link_libraries(efeplan-figures PRIVATE efeplan::planner efeplan::warnings)
