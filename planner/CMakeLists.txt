@@ -18,5 +18,24 @@ target_include_directories(efeplan_planner PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(efeplan_planner
   PUBLIC Eigen3::Eigen Threads::Threads
-  PRIVATE NLopt::nlopt_cxx efeplan::warnings)
+  PRIVATE NLopt::nlopt_cxx $<BUILD_INTERFACE:efeplan::warnings>)
 target_compile_features(efeplan_planner PUBLIC cxx_std_20)
+
+# Installed as a CMake package: find_package(efeplan) gives efeplan::planner.
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+target_include_directories(efeplan_planner PUBLIC $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+set_target_properties(efeplan_planner PROPERTIES EXPORT_NAME planner)
+install(TARGETS efeplan_planner EXPORT efeplanTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT planner)
+install(DIRECTORY include/efeplan DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} COMPONENT planner)
+install(EXPORT efeplanTargets NAMESPACE efeplan:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/efeplan
+        COMPONENT planner)
+configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/efeplanConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/efeplanConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/efeplan)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/efeplanConfigVersion.cmake
+  VERSION ${PROJECT_VERSION} COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/efeplanConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/efeplanConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/efeplan COMPONENT planner)

@@ -1,5 +1,14 @@
-foreach(dir planner api server web)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+# Each module's tests, when that module is part of the build.
+foreach(pair "planner:efeplan_planner" "api:efeplan_api" "server:efeplan-server" "web:efeplan-server")
+  string(REPLACE ":" ";" pair "${pair}")
+  list(GET pair 0 dir)
+  list(GET pair 1 target)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt AND TARGET ${target})
     add_subdirectory(${dir})
   endif()
 endforeach()
+
+# The installed library is usable from another project.
+add_test(NAME install_consumer
+         COMMAND ${PROJECT_SOURCE_DIR}/examples/consumer/check.sh ${PROJECT_BINARY_DIR})
+set_tests_properties(install_consumer PROPERTIES LABELS "planner;install" TIMEOUT 300)
