@@ -119,17 +119,17 @@ LinearDynamics double_integrator_2d(double dt, double sigma1, double sigma2) {
 Sensor::Sensor(Kind kind, int dim, int num_stations, unsigned angle_mask)
     : kind_(kind), dim_(dim), num_stations_(num_stations), angle_mask_(angle_mask) {}
 
-Sensor Sensor::range_bearing(Vec2 station) {
+Sensor Sensor::range_bearing(const Vec2& station) {
   Sensor s(Kind::kRangeBearing, 2, 1, 0b10U);
   s.stations_[0] = station;
   return s;
 }
-Sensor Sensor::range(Vec2 station) {
+Sensor Sensor::range(const Vec2& station) {
   Sensor s(Kind::kRange, 1, 1, 0U);
   s.stations_[0] = station;
   return s;
 }
-Sensor Sensor::bearing(Vec2 station) {
+Sensor Sensor::bearing(const Vec2& station) {
   Sensor s(Kind::kBearing, 1, 1, 0b1U);
   s.stations_[0] = station;
   return s;
@@ -142,7 +142,7 @@ Sensor Sensor::beacons(const std::vector<Vec2>& stations) {
   for (int i = 0; i < std::min(n, kMaxStations); ++i) s.stations_[static_cast<size_t>(i)] = stations[static_cast<size_t>(i)];
   return s;
 }
-Sensor Sensor::position() { return Sensor(Kind::kPosition, 2, 0, 0U); }
+Sensor Sensor::position() { return {Kind::kPosition, 2, 0, 0U}; }
 
 const char* Sensor::kind_name() const {
   switch (kind_) {

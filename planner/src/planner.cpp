@@ -66,7 +66,11 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
   st = options.solver.validate();
   if (!st.ok()) return st;
 
-  const auto n = static_cast<size_t>(T * du);
+  const auto n = static_cast<size_t>(T) * static_cast<size_t>(du);
+  // Flat, step-major index of control component j at step t.
+  const auto idx = [du](int t, int j) {
+    return static_cast<size_t>(t) * static_cast<size_t>(du) + static_cast<size_t>(j);
+  };
   std::vector<double> x0(n, 0.0), lower(n), upper(n);
   if (options.initial_controls) {
     const Eigen::MatrixXd& u0 = *options.initial_controls;
@@ -77,13 +81,13 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
     }
     if (!u0.allFinite()) return Status::Error(Code::kNonFinite, "initial_controls not finite");
     for (int t = 0; t < T; ++t) {
-      for (int j = 0; j < du; ++j) x0[static_cast<size_t>(t * du + j)] = u0(t, j);
+      for (int j = 0; j < du; ++j) x0[idx(t, j)] = u0(t, j);
     }
   }
   for (int t = 0; t < T; ++t) {
     for (int j = 0; j < du; ++j) {
-      lower[static_cast<size_t>(t * du + j)] = options.bounds.lower(j);
-      upper[static_cast<size_t>(t * du + j)] = options.bounds.upper(j);
+      lower[idx(t, j)] = options.bounds.lower(j);
+      upper[idx(t, j)] = options.bounds.upper(j);
     }
   }
 
@@ -105,7 +109,7 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
   }
   out.controls.resize(T, du);
   for (int t = 0; t < T; ++t) {
-    for (int j = 0; j < du; ++j) out.controls(t, j) = mr.x[static_cast<size_t>(t * du + j)];
+    for (int j = 0; j < du; ++j) out.controls(t, j) = mr.x[idx(t, j)];
   }
   // The plan's breakdown and gradient (one more evaluation, outside the solver).
   std::vector<double> g(n);
@@ -114,7 +118,7 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
   if (!st.ok()) return st;
   out.gradient.resize(T, du);
   for (int t = 0; t < T; ++t) {
-    for (int j = 0; j < du; ++j) out.gradient(t, j) = g[static_cast<size_t>(t * du + j)];
+    for (int j = 0; j < du; ++j) out.gradient(t, j) = g[idx(t, j)];
   }
   st = ev.breakdown(mr.x.data(), out.efe);
   if (!st.ok()) return st;

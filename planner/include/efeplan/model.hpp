@@ -42,9 +42,9 @@ class Sensor {
     std::array<std::array<Mat2, 2>, kMaxObs> T;
   };
 
-  static Sensor range_bearing(Vec2 station);
-  static Sensor range(Vec2 station);
-  static Sensor bearing(Vec2 station);
+  static Sensor range_bearing(const Vec2& station);
+  static Sensor range(const Vec2& station);
+  static Sensor bearing(const Vec2& station);
   static Sensor beacons(const std::vector<Vec2>& stations);
   static Sensor position();
 
