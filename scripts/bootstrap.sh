@@ -28,9 +28,15 @@ for f in "$here"/scripts/packages.d/*.txt; do
   done < "$f"
 done
 
+# A name that an installed package provides counts as present (NodeSource's
+# nodejs provides and conflicts with npm: installing Debian's npm would fail).
+provided=" $(dpkg-query -W -f='${Status}\t${Provides}\n' 2>/dev/null |
+  awk -F'\t' '$1 == "install ok installed" { print $2 }' |
+  tr ',' '\n' | sed -E 's/\(.*\)//; s/:any//' | tr -s ' \n' ' ') "
 missing=()
 for p in "${pkgs[@]}"; do
-  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" &&
+     [[ "$provided" != *" $p "* ]]; then
     missing+=("$p")
   fi
 done
@@ -50,5 +56,22 @@ if [ -f "$here/web/package-lock.json" ]; then
   if [ ! -d "$here/web/node_modules" ] || [ "$here/web/package-lock.json" -nt "$here/web/node_modules/.package-lock.json" ]; then
     echo "bootstrap: npm ci in web/"
     (cd "$here/web" && npm ci --no-audit --no-fund --loglevel=error)
+  fi
+fi
+
+# The browser test's driver (playwright-core), pinned by tests/web/package-lock.json.
+if [ "$want_test" = 1 ] && [ -f "$here/tests/web/package-lock.json" ]; then
+  if [ ! -d "$here/tests/web/node_modules" ] || [ "$here/tests/web/package-lock.json" -nt "$here/tests/web/node_modules/.package-lock.json" ]; then
+    echo "bootstrap: npm ci in tests/web/"
+    (cd "$here/tests/web" && npm ci --no-audit --no-fund --loglevel=error)
+  fi
+fi
+
+# The api tests' OpenAPI validator (@apidevtools/swagger-parser, Ajv), pinned
+# by tests/api/openapi/package-lock.json (Node.js and npm: packages.d/test-api.txt).
+if [ "$want_test" = 1 ] && [ -f "$here/tests/api/openapi/package-lock.json" ]; then
+  if [ ! -d "$here/tests/api/openapi/node_modules" ] || [ "$here/tests/api/openapi/package-lock.json" -nt "$here/tests/api/openapi/node_modules/.package-lock.json" ]; then
+    echo "bootstrap: npm ci in tests/api/openapi/"
+    (cd "$here/tests/api/openapi" && npm ci --no-audit --no-fund --loglevel=error)
   fi
 fi

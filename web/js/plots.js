@@ -1,0 +1,77 @@
+// Thin wrapper over Plotly (loaded by index.html from node_modules): one
+// configuration for every graph, and redraws that survive hidden tabs.
+
+export const PLOT_CONFIG = Object.freeze({
+  responsive: true,
+  displaylogo: false,
+  scrollZoom: false,
+  modeBarButtonsToRemove: ['select2d', 'lasso2d', 'autoScale2d'],
+  toImageButtonOptions: { format: 'png', scale: 2 },
+});
+
+export const FONT = { family: 'system-ui, -apple-system, "Segoe UI", Roboto, "Liberation Sans", sans-serif', size: 13, color: '#1f2328' };
+
+export function baseLayout(extra = {}) {
+  return {
+    font: FONT,
+    margin: { l: 56, r: 16, t: 36, b: 48 },
+    paper_bgcolor: '#ffffff',
+    plot_bgcolor: '#ffffff',
+    hovermode: 'closest',
+    legend: { orientation: 'h', x: 0, y: -0.14, yanchor: 'top', font: { size: 12 } },
+    ...extra,
+  };
+}
+
+export function axis(title, extra = {}) {
+  return {
+    title: { text: title, standoff: 6 },
+    zeroline: false,
+    gridcolor: '#e6e8eb',
+    linecolor: '#9aa0a6',
+    mirror: true,
+    ticks: 'outside',
+    ...extra,
+  };
+}
+
+function plotly() {
+  if (!window.Plotly) throw new Error('The plotting library did not load (node_modules/plotly.js-cartesian-dist-min); run `npm ci` in web/.');
+  return window.Plotly;
+}
+
+export function draw(el, data, layout) {
+  return plotly().react(el, data, layout, PLOT_CONFIG);
+}
+
+export function purge(el) {
+  if (window.Plotly && el.data) window.Plotly.purge(el);
+}
+
+// Plotly sizes a graph from its container, so graphs drawn or resized while
+// their tab was hidden are resized when it shows.
+export function resizeWithin(root) {
+  if (!window.Plotly) return;
+  for (const el of root.querySelectorAll('.js-plotly-plot')) window.Plotly.Plots.resize(el);
+}
+
+// Static markers that every planar view shares.
+export function stationTrace(stations) {
+  return {
+    type: 'scatter', mode: 'markers', name: stations.length > 1 ? 'stations' : 'station',
+    x: stations.map((s) => s[0]), y: stations.map((s) => s[1]),
+    marker: { symbol: 'square', size: 11, color: '#1f2328', line: { color: '#ffffff', width: 1.5 } },
+    hovertemplate: 'station (%{x:.3g}, %{y:.3g})<extra></extra>',
+    meta: { kind: 'station' },
+  };
+}
+
+export function pointTrace(kind, name, p, symbol, color = '#1f2328') {
+  return {
+    type: 'scatter', mode: 'markers', name,
+    x: [p[0]], y: [p[1]],
+    marker: { symbol, size: 12, color, line: { color, width: 2 } },
+    hovertemplate: `${name} (%{x:.3g}, %{y:.3g})<extra></extra>`,
+    meta: { kind },
+  };
+}
