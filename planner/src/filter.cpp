@@ -1,6 +1,7 @@
 #include "efeplan/filter.hpp"
 
 #include <Eigen/Cholesky>
+#include <cmath>
 
 #include "efeplan/linalg.hpp"
 
@@ -70,6 +71,9 @@ Status correct(const Model& model, const Gaussian& predicted, const ObsVec& y,
   const ObsVec z = lsig.matrixL().solve(out.innovation);
   out.neg_log_evidence =
       0.5 * (z.squaredNorm() + logdet_from_llt(lsig) + static_cast<double>(dy) * kLog2Pi);
+  if (!std::isfinite(out.neg_log_evidence)) {
+    return Status::Error(Code::kNonFinite, "the observation's evidence is not finite");
+  }
   return Status::Ok();
 }
 

@@ -187,7 +187,7 @@ Status Sensor::evaluate(const Vec2& p, int order, Derivatives& out) const {
   if (order >= 1) out.J.resize(dim_, 2);
   if (!p.allFinite()) return Status::Error(Code::kNonFinite, "position is not finite");
   if (kind_ == Kind::kPosition) {
-    out.y = p;
+    out.y = p;  // finite: p was checked above
     if (order >= 1) out.J.setIdentity();
     for (int i = 0; i < 2; ++i) {
       if (order >= 2) out.H[static_cast<size_t>(i)].setZero();
@@ -212,6 +212,9 @@ Status Sensor::evaluate(const Vec2& p, int order, Derivatives& out) const {
       case Kind::kBeacons: range_bearing_rows(d, order, 2 * s, 2 * s + 1, out); break;
       case Kind::kPosition: break;
     }
+  }
+  if (!out.y.allFinite() || (order >= 1 && !out.J.allFinite())) {
+    return Status::Error(Code::kNonFinite, "sensor value is not finite at this position");
   }
   return Status::Ok();
 }

@@ -1,0 +1,122 @@
+// The v1 wire layer: untrusted JSON in, validated core calls, JSON out.
+// Every contract violation is thrown as ApiError with the HTTP status, a
+// stable code, a message and the JSON pointer of the offending field
+// (../shared/design/api.md, "Errors"). The server maps ApiError to a response
+// and anything else to a generic 500.
+//
+// This header is the boundary between api/ and server/: the server calls
+// only what is declared here.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "efeplan/simulation.hpp"
+
+namespace efeplan::api {
+
+using json = nlohmann::json;
+
+struct Limits {
+  int max_horizon = 50;
+  int max_repetitions = 1000;
+  int max_grid = 250;  // per axis
+  int max_steps = 500;
+  std::size_t max_body = 1 << 20;  // bytes
+  int max_depth = 64;              // JSON nesting
+};
+
+class ApiError : public std::runtime_error {
+ public:
+  ApiError(int status, std::string code, std::string message, std::string path = "")
+      : std::runtime_error(message),
+        status_(status),
+        code_(std::move(code)),
+        path_(std::move(path)) {}
+  [[nodiscard]] int status() const { return status_; }
+  [[nodiscard]] const std::string& code() const { return code_; }
+  [[nodiscard]] const std::string& path() const { return path_; }
+  // {"error": {"code", "message", "path"?}}
+  [[nodiscard]] json to_json() const;
+
+ private:
+  int status_;
+  std::string code_;
+  std::string path_;
+};
+
+// Body text -> JSON object. 400 when it is not JSON or not an object, or
+// nests deeper than limits.max_depth (checked before nlohmann parses it, so
+// hostile nesting cannot exhaust the stack); numbers out of double range are
+// rejected with 422.
+json parse_body(std::string_view body, const Limits& limits);
+
+// Serialise a response. Throws std::logic_error if a non-finite number would
+// leave the server (never sent as NaN or null by accident).
+std::string dump(const json& response);
+
+// POST endpoints: request JSON -> response JSON (throws ApiError).
+json filter(const json& request, const Limits& limits);
+json efe(const json& request, const Limits& limits);
+json plan(const json& request, const Limits& limits);
+json landscape(const json& request, const Limits& limits);
+
+// POST /v1/runs: a validated run, with the normalised config that is stored
+// (and hashed) so the same request replays to the same numbers.
+struct RunSpec {
+  std::string name;
+  json config;              // normalised request (defaults filled, preset expanded)
+  std::string config_hash;  // hex SHA-256 of dump(config)
+  Scenario scenario;
+  std::vector<Agent> agents;
+  int repetitions = 0;
+  uint64_t seed = 1;
+};
+RunSpec parse_run(const json& request, const Limits& limits);
+// Rebuild a RunSpec from a stored normalised config.
+RunSpec run_from_config(const json& config, const Limits& limits);
+
+// Stored forms of a run's results.
+json trial_to_json(const Trial& trial);
+json summary_to_json(const AgentSummary& summary);
+
+json openapi_document(const Limits& limits);
+json version_info();
+
+// Additions (beyond the original boundary) ---------------------------------
+
+// Lower-case hex SHA-256 (FIPS 180-4) of the bytes; config_hash is
+// sha256_hex(dump(config)).
+std::string sha256_hex(std::string_view data);
+
+// The run resources exactly as the OpenAPI document describes them (schemas
+// Run, RunList, Trajectories). Optional helpers for the server: it fills a
+// RunRecord from its store and serialises it here, so the responses and the
+// document cannot drift apart.
+struct RunRecord {
+  std::string id;
+  std::string name;
+  std::string status;      // queued, running, done, failed, cancelled
+  std::string created_at;  // RFC 3339, UTC
+  std::string updated_at;  // RFC 3339, UTC
+  int completed = 0;       // finished (agent, repetition) trials
+  int total = 0;           // agents x repetitions
+  std::string config_hash;
+  json config;        // the normalised config (null: left out, as in lists)
+  json summary;       // null until done; {agent name: summary_to_json(...)}
+  std::string error;  // why it failed ("interrupted", ...); empty if none
+};
+json run_to_json(const RunRecord& run);
+// {"runs": [...], "limit", "offset", "total"}; configs are left out of lists.
+json run_list_to_json(const std::vector<RunRecord>& runs, int limit, int offset, int total);
+// One entry of GET /v1/runs/{id}/trajectories: {"agent", "rep", ...trial}
+// where trial is trial_to_json(...) (as stored).
+json trajectory_entry(const std::string& agent, int rep, const json& trial);
+// {"id", "trajectories": [entries]}
+json trajectories_to_json(const std::string& run_id, const std::vector<json>& entries);
+
+}  // namespace efeplan::api

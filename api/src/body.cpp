@@ -1,0 +1,263 @@
+// Untrusted body text -> JSON, and JSON -> response text.
+//
+// parse_body first scans the text iteratively for its nesting depth, so that
+// nothing recursive (nlohmann's dump, copy or comparison) ever sees a
+// document deeper than Limits::max_depth. It then parses with a SAX handler
+// that builds the document while tracking the JSON pointer of the value being
+// read, so that a number beyond the range of a double (1e400), or a repeated
+// key, is reported with the pointer to where it stands.
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "efeplan/api/api.hpp"
+#include "field.hpp"
+
+namespace efeplan::api {
+
+json ApiError::to_json() const {
+  json e = json::object();
+  e["code"] = code_;
+  e["message"] = std::string(what());
+  if (!path_.empty()) e["path"] = path_;
+  json out = json::object();
+  out["error"] = std::move(e);
+  return out;
+}
+
+namespace {
+
+// Deepest nesting of arrays and objects in the text, outside strings; stops
+// counting (and returns) as soon as `limit` is exceeded. Malformed text is
+// scanned all the same: the parser reports it afterwards.
+int nesting_depth(std::string_view text, int limit) {
+  int depth = 0, deepest = 0;
+  bool in_string = false, escaped = false;
+  for (const char c : text) {
+    if (in_string) {
+      if (escaped) {
+        escaped = false;
+      } else if (c == '\\') {
+        escaped = true;
+      } else if (c == '"') {
+        in_string = false;
+      }
+      continue;
+    }
+    switch (c) {
+      case '"':
+        in_string = true;
+        break;
+      case '[':
+      case '{':
+        if (++depth > deepest) {
+          deepest = depth;
+          if (deepest > limit) return deepest;
+        }
+        break;
+      case ']':
+      case '}':
+        if (depth > 0) --depth;
+        break;
+      default:
+        break;
+    }
+  }
+  return deepest;
+}
+
+// Builds the document like nlohmann's own DOM parser, and knows the pointer of
+// the value it is about to receive.
+class Builder {
+ public:
+  using number_integer_t = json::number_integer_t;
+  using number_unsigned_t = json::number_unsigned_t;
+  using number_float_t = json::number_float_t;
+  using string_t = json::string_t;
+  using binary_t = json::binary_t;
+
+  json root;
+
+  // The first error, if any: status, code, message, path.
+  bool failed = false;
+  int status = 0;
+  std::string code, message, path;
+
+  bool null() { return put(json(nullptr)); }
+  bool boolean(bool v) { return put(json(v)); }
+  bool number_integer(number_integer_t v) { return put(json(v)); }
+  bool number_unsigned(number_unsigned_t v) { return put(json(v)); }
+  bool number_float(number_float_t v, const string_t& /*text*/) { return put(json(v)); }
+  bool string(string_t& v) { return put(json(std::move(v))); }
+  bool binary(binary_t& v) { return put(json::binary(std::move(v))); }
+
+  bool start_object(std::size_t /*elements*/) { return open(json::object()); }
+  bool start_array(std::size_t /*elements*/) { return open(json::array()); }
+  bool end_object() { return close(); }
+  bool end_array() { return close(); }
+
+  bool key(string_t& k) {
+    auto& obj = stack_.back()->get_ref<json::object_t&>();
+    key_ = k;
+    if (obj.find(k) != obj.end()) {
+      return error(422, api::detail::codes::kDuplicateField,
+                   "field '" + k + "' appears more than once", child_path());
+    }
+    slot_ = &obj[k];
+    return true;
+  }
+
+  bool parse_error(std::size_t position, const std::string& /*token*/,
+                   const nlohmann::detail::exception& ex) {
+    if (ex.id == 406) {  // out_of_range: number overflow
+      return error(422, api::detail::codes::kNumberOutOfRange,
+                   "number is out of the range of a double (about 1.8e308)", child_path());
+    }
+    std::string detail = ex.what();
+    // nlohmann's messages start with "[json.exception.parse_error.101] ".
+    if (const auto p = detail.find("] "); p != std::string::npos) detail = detail.substr(p + 2);
+    return error(400, api::detail::codes::kInvalidJson,
+                 "the body is not valid JSON (byte " + std::to_string(position) + "): " + detail,
+                 "");
+  }
+
+ private:
+  std::string child_path() const {
+    if (stack_.empty()) return "";
+    const json* top = stack_.back();
+    if (top->is_array()) return paths_.back() + "/" + std::to_string(top->size());
+    return paths_.back() + "/" + api::detail::escape_pointer_token(key_);
+  }
+
+  json* place(json&& v) {
+    if (stack_.empty()) {
+      root = std::move(v);
+      return &root;
+    }
+    json* top = stack_.back();
+    if (top->is_array()) {
+      auto& arr = top->get_ref<json::array_t&>();
+      arr.push_back(std::move(v));
+      return &arr.back();
+    }
+    *slot_ = std::move(v);
+    return slot_;
+  }
+
+  bool put(json&& v) {
+    place(std::move(v));
+    return true;
+  }
+
+  bool open(json&& container) {
+    std::string p = child_path();
+    json* j = place(std::move(container));
+    stack_.push_back(j);
+    paths_.push_back(std::move(p));
+    return true;
+  }
+
+  bool close() {
+    stack_.pop_back();
+    paths_.pop_back();
+    return true;
+  }
+
+  bool error(int st, const char* c, std::string msg, std::string p) {
+    if (!failed) {
+      failed = true;
+      status = st;
+      code = c;
+      message = std::move(msg);
+      path = std::move(p);
+    }
+    return false;
+  }
+
+  std::vector<json*> stack_;
+  std::vector<std::string> paths_;
+  std::string key_;
+  json* slot_ = nullptr;
+};
+
+}  // namespace
+
+json parse_body(std::string_view body, const Limits& limits) {
+  if (body.size() > limits.max_body) {
+    throw ApiError(413, detail::codes::kBodyTooLarge,
+                   "the body has " + std::to_string(body.size()) + " bytes; the limit is " +
+                       std::to_string(limits.max_body));
+  }
+  if (nesting_depth(body, limits.max_depth) > limits.max_depth) {
+    throw ApiError(400, detail::codes::kTooDeep,
+                   "the body nests arrays or objects deeper than " +
+                       std::to_string(limits.max_depth) + " levels");
+  }
+  Builder builder;
+  const bool ok = json::sax_parse(body.data(), body.data() + body.size(), &builder,
+                                  json::input_format_t::json, /*strict=*/true);
+  if (builder.failed) {
+    throw ApiError(builder.status, builder.code, builder.message, builder.path);
+  }
+  if (!ok) {
+    throw ApiError(400, detail::codes::kInvalidJson, "the body is not valid JSON");
+  }
+  if (!builder.root.is_object()) {
+    throw ApiError(400, detail::codes::kNotAnObject,
+                   "the body must be a JSON object, got " + detail::type_name(builder.root));
+  }
+  return std::move(builder.root);
+}
+
+namespace detail {
+
+// Whether any number in j is NaN or infinite; iterative.
+bool has_non_finite(const json& root) {
+  std::vector<const json*> todo{&root};
+  while (!todo.empty()) {
+    const json* j = todo.back();
+    todo.pop_back();
+    if (j->is_number_float()) {
+      if (!std::isfinite(j->get<double>())) return true;
+    } else if (j->is_array() || j->is_object()) {
+      for (const auto& e : *j) todo.push_back(&e);
+    }
+  }
+  return false;
+}
+
+}  // namespace detail
+
+namespace {
+
+// The pointer of the first non-finite number (after detail::has_non_finite).
+std::string non_finite_path(const json& root) {
+  std::vector<std::pair<const json*, std::string>> todo{{&root, ""}};
+  while (!todo.empty()) {
+    auto [j, path] = std::move(todo.back());
+    todo.pop_back();
+    if (j->is_number_float() && !std::isfinite(j->get<double>())) return path;
+    if (j->is_array()) {
+      for (std::size_t i = 0; i < j->size(); ++i)
+        todo.emplace_back(&(*j)[i], path + "/" + std::to_string(i));
+    } else if (j->is_object()) {
+      for (auto e = j->begin(); e != j->end(); ++e) {
+        todo.emplace_back(&e.value(), path + "/" + detail::escape_pointer_token(e.key()));
+      }
+    }
+  }
+  return "";
+}
+
+}  // namespace
+
+std::string dump(const json& response) {
+  if (detail::has_non_finite(response)) {
+    throw std::logic_error("non-finite number in a response at '" + non_finite_path(response) +
+                           "'");
+  }
+  return response.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
+}  // namespace efeplan::api

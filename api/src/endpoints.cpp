@@ -1,0 +1,421 @@
+// POST /v1/filter, /v1/efe, /v1/plan and /v1/landscape: validate, call the
+// core, map the result. Failures the core reports for the data it was given
+// (a position at a station, a covariance that lost definiteness) become 422
+// with the pointer of the field that led there; nothing here returns 500 for
+// bad data.
+#include <cmath>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "efeplan/api/api.hpp"
+#include "efeplan/efe.hpp"
+#include "efeplan/filter.hpp"
+#include "efeplan/landscape.hpp"
+#include "efeplan/planner.hpp"
+#include "field.hpp"
+#include "wire.hpp"
+
+namespace efeplan::api {
+
+using detail::Field;
+namespace codes = detail::codes;
+
+namespace {
+
+bool at_station(const Model& model, const StateVec& x) {
+  if (model.sensor.kind() == Sensor::Kind::kPosition || x.size() < 2) return false;
+  return model.sensor.nearest_station_distance(Vec2(x(0), x(1))) < model.sensor.min_range();
+}
+
+json observation_json(const ObsVec& mean, const ObsMat& cov) {
+  json j = json::object();
+  j["mean"] = mean;
+  j["cov"] = cov;
+  return j;
+}
+
+// The /v1/efe response body for a breakdown and its gradient.
+json efe_response(const EfeBreakdown& bd, const Eigen::MatrixXd& gradient) {
+  json out = json::object();
+  json totals = json::object();
+  totals["total"] = bd.total;
+  totals["risk"] = bd.risk;
+  totals["ambiguity"] = bd.ambiguity;
+  totals["control"] = bd.control;
+  out["efe"] = std::move(totals);
+  out["gradient"] = gradient;
+  json steps = json::array();
+  for (const StepBreakdown& s : bd.steps) {
+    json step = json::object();
+    step["state"] = s.state;
+    step["observation"] = observation_json(s.obs_mean, s.obs_cov);
+    step["risk"] = s.risk;
+    step["ambiguity"] = s.ambiguity;
+    step["control"] = s.control;
+    steps.push_back(std::move(step));
+  }
+  out["steps"] = std::move(steps);
+  return out;
+}
+
+// Flat step-major controls u[t * D_u + j] = controls(t, j).
+std::vector<double> flatten(const Eigen::MatrixXd& controls) {
+  std::vector<double> u(static_cast<std::size_t>(controls.size()));
+  for (Eigen::Index t = 0; t < controls.rows(); ++t) {
+    for (Eigen::Index j = 0; j < controls.cols(); ++j) {
+      u[static_cast<std::size_t>(t * controls.cols() + j)] = controls(t, j);
+    }
+  }
+  return u;
+}
+
+Eigen::MatrixXd unflatten(const std::vector<double>& u, Eigen::Index rows, Eigen::Index cols) {
+  Eigen::MatrixXd m(rows, cols);
+  for (Eigen::Index t = 0; t < rows; ++t) {
+    for (Eigen::Index j = 0; j < cols; ++j) m(t, j) = u[static_cast<std::size_t>(t * cols + j)];
+  }
+  return m;
+}
+
+// The objective of an EFE or plan request; a goal given as {state, cov}
+// supplies the MPC shorthand's default goal state.
+struct Problem {
+  Model model;
+  Gaussian belief;
+  detail::GoalWire goal;
+  Objective objective;
+};
+
+Problem parse_problem(const Field& r) {
+  Problem p;
+  p.model = detail::parse_model(r.required("model"));
+  p.belief = detail::parse_belief(r.required("belief"), p.model);
+  p.goal = detail::parse_goal(r.required("goal"), p.model);
+  p.objective = detail::parse_objective(r.required("objective"), p.model,
+                                        p.goal.state ? &*p.goal.state : nullptr);
+  return p;
+}
+
+}  // namespace
+
+json filter(const json& request, const Limits& limits) {
+  const Field r(request, "");
+  r.allow_only({"model", "belief", "approximation", "ut", "control", "observation", "steps"},
+               "a filter request");
+  const Model model = detail::parse_model(r.required("model"));
+  Gaussian belief = detail::parse_belief(r.required("belief"), model);
+  const Approximation approx = detail::parse_approximation(r.required("approximation"));
+  UtParams ut;
+  if (auto u = r.optional("ut")) {
+    if (approx != Approximation::kUT) {
+      u->fail(codes::kUnknownField, "'ut' applies to approximation UT only");
+    }
+    ut = detail::parse_ut(*u, model.state_dim());
+  }
+  const int du = model.control_dim(), dy = model.obs_dim();
+  const std::string du_name = "D_u = " + std::to_string(du),
+                    dy_name = "D_y = " + std::to_string(dy);
+
+  struct StepIn {
+    ControlVec u;
+    ObsVec y;
+    std::string path;      // of the step's control
+    std::string obs_path;  // of its observation
+  };
+  std::vector<StepIn> steps;
+  if (auto fs = r.optional("steps")) {
+    for (const char* key : {"control", "observation"}) {
+      if (r.has(key)) {
+        detail::reject(codes::kConflictingFields,
+                       "give either 'steps' or one 'control' and 'observation', not both",
+                       r.path_to(key));
+      }
+    }
+    if (fs->value().is_array() && fs->value().size() > static_cast<std::size_t>(limits.max_steps)) {
+      fs->fail(codes::kLimitExceeded, std::to_string(fs->value().size()) +
+                                          " steps exceed this server's limit of " +
+                                          std::to_string(limits.max_steps) + " (--max-steps)");
+    }
+    for (const Field& s : fs->elements(1, static_cast<std::size_t>(limits.max_steps), "steps")) {
+      s.allow_only({"control", "observation"}, "a filter step");
+      StepIn in;
+      in.u = s.required("control").vector<ControlVec>(du, du_name);
+      in.y = s.required("observation").vector<ObsVec>(dy, dy_name);
+      in.path = s.path_to("control");
+      in.obs_path = s.path_to("observation");
+      steps.push_back(std::move(in));
+    }
+  } else {
+    StepIn in;
+    in.u = r.required("control").vector<ControlVec>(du, du_name);
+    in.y = r.required("observation").vector<ObsVec>(dy, dy_name);
+    in.path = "/control";
+    in.obs_path = "/observation";
+    steps.push_back(std::move(in));
+  }
+
+  json out_steps = json::array();
+  for (std::size_t i = 0; i < steps.size(); ++i) {
+    FilterStep fs;
+    const Status st = filter_step(model, belief, steps[i].u, steps[i].y, approx, ut, fs);
+    if (!st.ok()) {
+      // A predicted position at a station: blame the belief when it gets
+      // there without any control (A m), else the control of the step.
+      const StateVec drift = model.dynamics.A * belief.mean;
+      const bool belief_there = i == 0 && at_station(model, drift);
+      detail::core_failure(st, belief_there ? "/belief/mean" : steps[i].path,
+                           "filter step " + std::to_string(i) + " failed");
+    }
+    json step = json::object();
+    step["predicted"] = fs.predicted;
+    step["posterior"] = fs.correction.posterior;
+    step["innovation"] = fs.correction.innovation;
+    step["neg_log_evidence"] = fs.correction.neg_log_evidence;
+    step["observation"] = observation_json(fs.correction.joint.mu, fs.correction.joint.Sigma);
+    if (detail::has_non_finite(step)) {
+      detail::reject(codes::kNumericalFailure,
+                     "filter step " + std::to_string(i) +
+                         " gives numbers beyond the range of a double (is the observation far "
+                         "from the prediction?)",
+                     steps[i].obs_path);
+    }
+    out_steps.push_back(std::move(step));
+    belief = fs.correction.posterior;
+  }
+  json out = json::object();
+  out["steps"] = std::move(out_steps);
+  out["posterior"] = belief;
+  return out;
+}
+
+json efe(const json& request, const Limits& limits) {
+  const Field r(request, "");
+  r.allow_only({"model", "belief", "goal", "objective", "controls"}, "an EFE request");
+  Problem p = parse_problem(r);
+  const int du = p.model.control_dim();
+  const Field fc = r.required("controls");
+  if (fc.value().is_array() && fc.value().size() > static_cast<std::size_t>(limits.max_horizon)) {
+    fc.fail(codes::kLimitExceeded, std::to_string(fc.value().size()) +
+                                       " control steps exceed this server's horizon limit of " +
+                                       std::to_string(limits.max_horizon) + " (--max-horizon)");
+  }
+  const auto controls = fc.matrix<Eigen::MatrixXd>(-1, du, "D_u = " + std::to_string(du));
+  const int horizon = static_cast<int>(controls.rows());
+
+  EfeEvaluator ev(p.model, p.belief, p.goal.goal, p.objective, horizon);
+  if (!ev.status().ok()) {
+    detail::core_failure(
+        ev.status(), ev.status().code == Code::kNotPositiveDefinite ? "/belief/cov" : "/objective",
+        "invalid EFE problem");
+  }
+  const std::vector<double> u = flatten(controls);
+  EfeBreakdown bd;
+  if (const Status st = ev.breakdown(u.data(), bd); !st.ok()) {
+    detail::core_failure(st, "/controls", "the expected free energy is not defined");
+  }
+  std::vector<double> grad(u.size(), 0.0);
+  double total = 0;
+  if (const Status st = ev.evaluate(u.data(), grad.data(), total); !st.ok()) {
+    detail::core_failure(st, "/controls", "the expected free energy is not defined");
+  }
+  json out = efe_response(bd, unflatten(grad, horizon, du));
+  if (detail::has_non_finite(out)) {
+    detail::reject(codes::kNumericalFailure,
+                   "the expected free energy of these controls is beyond the range of a double",
+                   "/controls");
+  }
+  return out;
+}
+
+json plan(const json& request, const Limits& limits) {
+  const Field r(request, "");
+  r.allow_only({"model", "belief", "goal", "objective", "horizon", "control_bounds", "solver",
+                "initial_controls"},
+               "a plan request");
+  Problem p = parse_problem(r);
+  const PlanOptions options = detail::parse_plan_options(r, p.model, limits);
+  PlanResult res;
+  const Status st = efeplan::plan(p.model, p.belief, p.goal.goal, p.objective, options, res);
+  if (!st.ok()) {
+    if (st.code == Code::kSingularSensor) {
+      detail::core_failure(st, "/belief/mean", "no plan: the sensor is singular on the way");
+    }
+    if (st.code == Code::kInvalidArgument || st.code == Code::kCancelled) {
+      detail::core_failure(st, "/objective", "no plan");
+    }
+    detail::reject(codes::kPlanFailed,
+                   std::string("no usable plan (solver status ") +
+                       solver_status_name(res.solver_status) + "): " + st.message,
+                   "/belief");
+  }
+  json out = efe_response(res.efe, res.gradient);
+  out["controls"] = res.controls;
+  json solver = json::object();
+  solver["algorithm"] = detail::algorithm_wire_name(options.solver.algorithm);
+  solver["status"] = solver_status_name(res.solver_status);
+  solver["evaluations"] = res.evaluations;
+  solver["time_ms"] = res.time_ms;
+  solver["converged"] = res.converged();
+  solver["message"] = res.solver_message;
+  out["solver"] = std::move(solver);
+  if (detail::has_non_finite(out)) {
+    detail::reject(codes::kNumericalFailure,
+                   "the plan's expected free energy is beyond the range of a double", "/belief");
+  }
+  return out;
+}
+
+namespace {
+
+GridAxis parse_axis(const Field& f, const Limits& limits) {
+  f.allow_only({"min", "max", "n"}, "a grid axis");
+  GridAxis a;
+  a.min = f.required("min").number();
+  const Field fmax = f.required("max");
+  a.max = fmax.number();
+  a.n = f.required("n").limited(1, limits.max_grid, "--max-grid");
+  if (a.max < a.min) fmax.fail(codes::kInvalidBounds, "max must not be below min");
+  return a;
+}
+
+// Grid values as rows over x of columns over y; undefined points as null.
+json grid_json(const Eigen::MatrixXd& v,
+               const Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic>& defined) {
+  json rows = json::array();
+  for (Eigen::Index i = 0; i < v.rows(); ++i) {
+    json row = json::array();
+    auto& r = row.get_ref<json::array_t&>();
+    r.reserve(static_cast<std::size_t>(v.cols()));
+    for (Eigen::Index j = 0; j < v.cols(); ++j) {
+      if (defined(i, j) && std::isfinite(v(i, j))) {
+        r.emplace_back(v(i, j));
+      } else {
+        r.emplace_back(nullptr);
+      }
+    }
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+}  // namespace
+
+json landscape(const json& request, const Limits& limits) {
+  const Field r(request, "");
+  r.allow_only({"model", "goal", "cov", "base_state", "x", "y", "objectives", "components"},
+               "a landscape request");
+  const Model model = detail::parse_model(r.required("model"));
+  const detail::GoalWire goal = detail::parse_goal(r.required("goal"), model);
+  const int dx = model.state_dim();
+  const std::string dx_name = "D_x = " + std::to_string(dx);
+  const StateMat cov = detail::state_covariance(r.required("cov"), dx, dx_name);
+  StateVec base = StateVec::Zero(dx);
+  if (auto b = r.optional("base_state")) base = b->vector<StateVec>(dx, dx_name);
+  const GridAxis gx = parse_axis(r.required("x"), limits);
+  const GridAxis gy = parse_axis(r.required("y"), limits);
+  bool components = false;
+  if (auto c = r.optional("components")) components = c->boolean();
+
+  std::vector<std::string> names;
+  std::vector<Objective> objectives;
+  const json default_objectives = json::array({"EFE1", "EFER", "EFE2", "EFEU"});
+  const auto fo = r.optional("objectives");
+  const Field objs = fo ? *fo : Field(default_objectives, "/objectives");
+  std::set<std::string> seen;
+  for (const Field& o : objs.elements(1, 16, "objectives")) {
+    std::string name;
+    Objective obj;
+    if (o.value().is_string()) {
+      name = o.string();
+      const auto sh = detail::shorthand_objective(name, dx);
+      if (!sh) {
+        o.fail(codes::kUnknownValue, "unknown objective '" + name +
+                                         "'; expected one of EFE1, EFE2, EFER, EFEU, or an "
+                                         "objective object with a 'name'");
+      }
+      obj = *sh;
+    } else {
+      o.expect_object();
+      // {"name", ...objective fields}: the objective without its name.
+      json rest = o.value();
+      if (auto n = o.optional("name")) {
+        name = n->string(100);
+        rest.erase("name");
+      } else if (auto a = o.optional("agent"); a && a->value().is_string()) {
+        name = a->string(100);
+      } else {
+        detail::reject(codes::kMissingField, "an objective object needs a 'name'",
+                       o.path_to("name"));
+      }
+      obj = detail::parse_objective(Field(rest, o.path()), model,
+                                    goal.state ? &*goal.state : nullptr);
+    }
+    if (obj.kind == Objective::Kind::kMpc) {
+      o.fail(codes::kInvalidValue,
+             "MPC has no risk or ambiguity to map; the landscape takes EFE objectives");
+    }
+    if (!seen.insert(name).second) {
+      o.fail(codes::kDuplicateValue, "objective name '" + name + "' appears more than once");
+    }
+    names.push_back(name);
+    objectives.push_back(obj);
+  }
+
+  Landscape ls;
+  if (const Status st = compute_landscape(model, goal.goal, cov, base, gx, gy, objectives, ls);
+      !st.ok()) {
+    // Whole-grid failures: a covariance that is not usable, or numbers too
+    // large for the sensor's moments somewhere on the grid.
+    detail::core_failure(st, st.code == Code::kNotPositiveDefinite ? "/cov" : "/x",
+                         "the landscape could not be computed");
+  }
+
+  json out = json::object();
+  out["x"] = ls.x;
+  out["y"] = ls.y;
+  json values = json::object(), minimizers = json::object(), undefined = json::object();
+  json risk = json::object(), amb = json::object();
+  for (std::size_t k = 0; k < names.size() && k < ls.layers.size(); ++k) {
+    const LandscapeLayer& layer = ls.layers[k];
+    values[names[k]] = grid_json(layer.values, layer.defined);
+    int count = 0;
+    bool any = false;
+    for (Eigen::Index i = 0; i < layer.values.rows(); ++i) {
+      for (Eigen::Index j = 0; j < layer.values.cols(); ++j) {
+        if (layer.defined(i, j) && std::isfinite(layer.values(i, j))) {
+          any = true;
+        } else {
+          ++count;
+        }
+      }
+    }
+    undefined[names[k]] = count;
+    if (any && std::isfinite(layer.min_value)) {
+      json m = json::object();
+      m["x"] = layer.min_x;
+      m["y"] = layer.min_y;
+      m["value"] = layer.min_value;
+      minimizers[names[k]] = std::move(m);
+    } else {
+      minimizers[names[k]] = nullptr;
+    }
+    if (components) {
+      risk[names[k]] = grid_json(layer.risk, layer.defined);
+      amb[names[k]] = grid_json(layer.ambiguity, layer.defined);
+    }
+  }
+  out["values"] = std::move(values);
+  out["minimizers"] = std::move(minimizers);
+  out["undefined_points"] = std::move(undefined);
+  if (components) {
+    out["risk"] = std::move(risk);
+    out["ambiguity"] = std::move(amb);
+  }
+  if (detail::has_non_finite(out)) {
+    detail::reject(codes::kNumericalFailure, "the grid is beyond the range of a double", "/x");
+  }
+  return out;
+}
+
+}  // namespace efeplan::api

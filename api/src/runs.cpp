@@ -1,0 +1,388 @@
+// POST /v1/runs: the run request -> a validated RunSpec with its normalised
+// config, and the stored forms of a run's results.
+//
+// Normalisation: a preset is expanded into the canonical wire form of its
+// scenario (explicit A, B, Q; goal as {mean, cov}; every option filled), the
+// fields given in "scenario" replace the preset's (a "model" object replaces
+// the preset model's "dynamics" and/or "sensor" separately), and the result is
+// parsed by the same readers as every other request. The config stored is the
+// canonical form of what was parsed, so parse_run(config) gives the same
+// config again, and its hash identifies the request's numbers.
+#include <cmath>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "efeplan/api/api.hpp"
+#include "efeplan/presets.hpp"
+#include "field.hpp"
+#include "wire.hpp"
+
+namespace efeplan::api {
+
+using detail::Field;
+namespace codes = detail::codes;
+
+namespace {
+
+constexpr std::size_t kMaxAgents = 16;
+constexpr int kDefaultRepetitions = 100;
+
+const char* warm_start_name(WarmStart w) { return w == WarmStart::kShift ? "shift" : "zeros"; }
+
+json scenario_json(const Scenario& s) {
+  json j = json::object();
+  j["model"] = s.model;
+  if (s.true_model) j["true_model"] = *s.true_model;
+  j["initial_state"] = s.initial_state;
+  j["initial_belief"] = s.initial_belief;
+  j["goal"] = s.goal;
+  j["steps"] = s.steps;
+  j["horizon"] = s.plan.horizon;
+  j["control_bounds"] = s.plan.bounds;
+  j["solver"] = s.plan.solver;
+  j["warm_start"] = warm_start_name(s.warm_start);
+  return j;
+}
+
+json agent_json(const Agent& a) {
+  json j = json::object();
+  j["name"] = a.name;
+  j["objective"] = a.objective;
+  j["filter"] = detail::approximation_wire_name(a.filter);
+  if (a.filter == Approximation::kUT) j["filter_ut"] = a.filter_ut;
+  return j;
+}
+
+bool is_shorthand(std::string_view n) {
+  return n == "EFE1" || n == "EFE2" || n == "EFER" || n == "EFEU" || n == "MPC";
+}
+
+// The agent a shorthand name stands for, under the preset (if any).
+Agent shorthand_agent(const std::string& name, const std::string& preset, const Model& model,
+                      const detail::GoalWire& goal, const Field& where) {
+  Agent a;
+  const int dx = model.state_dim();
+  if (preset == "mpc_example" && name == "MPC") {
+    a = presets::mpc_agent();
+  } else if (preset == "kouw2024") {
+    a = presets::kouw2024_agent(name);
+  } else {
+    a.name = name;
+    a.objective = *detail::shorthand_objective(name, dx);
+    a.filter = Approximation::kET2;
+  }
+  a.name = name;
+  if (a.objective.kind == Objective::Kind::kMpc) {
+    if (goal.state) {
+      a.objective.goal_state = *goal.state;
+    } else if (preset.empty()) {
+      where.fail(codes::kMissingField,
+                 "agent MPC needs a goal state: give the scenario's goal as {state, cov}, or "
+                 "the agent as {\"name\": \"MPC\", \"objective\": {\"agent\": \"MPC\", "
+                 "\"goal_state\": [...]}}");
+    }
+    if (a.objective.cost_matrix.rows() != dx || a.objective.goal_state.size() != dx) {
+      const Objective fresh = *detail::shorthand_objective("MPC", dx);
+      if (a.objective.cost_matrix.rows() != dx) a.objective.cost_matrix = fresh.cost_matrix;
+      if (a.objective.goal_state.size() != dx) {
+        where.fail(codes::kWrongDimension,
+                   "the preset's MPC goal state does not fit a model with D_x = " +
+                       std::to_string(dx) + "; give the scenario's goal as {state, cov}");
+      }
+    }
+  }
+  if (const Status st = a.objective.validate(model); !st.ok()) {
+    detail::core_failure(st, where.path(), "agent '" + name + "' does not fit the model");
+  }
+  return a;
+}
+
+Agent parse_agent(const Field& f, const std::string& preset, const Model& model,
+                  const detail::GoalWire& goal) {
+  if (f.value().is_string()) {
+    const auto name = f.choice<std::string>(
+        {{"EFE1", "EFE1"}, {"EFE2", "EFE2"}, {"EFER", "EFER"}, {"EFEU", "EFEU"}, {"MPC", "MPC"}},
+        "agent");
+    return shorthand_agent(name, preset, model, goal, f);
+  }
+  f.expect_object();
+  f.allow_only({"name", "objective", "filter", "filter_ut"}, "an agent");
+  const Field fn = f.required("name");
+  const std::string name = fn.string(100);
+  if (name.empty()) fn.fail(codes::kOutOfRange, "the agent's name must not be empty");
+  Agent a;
+  if (auto o = f.optional("objective")) {
+    if (preset == "kouw2024" && is_shorthand(name)) a = presets::kouw2024_agent(name);
+    a.objective = detail::parse_objective(*o, model, goal.state ? &*goal.state : nullptr);
+  } else if (is_shorthand(name)) {
+    a = shorthand_agent(name, preset, model, goal, f);
+  } else {
+    detail::reject(codes::kMissingField,
+                   "agent '" + name +
+                       "' is not a shorthand (EFE1, EFE2, EFER, EFEU, MPC): give "
+                       "its 'objective'",
+                   f.path_to("objective"));
+  }
+  a.name = name;
+  if (auto flt = f.optional("filter")) a.filter = detail::parse_approximation(*flt);
+  if (auto u = f.optional("filter_ut")) {
+    if (a.filter != Approximation::kUT) {
+      u->fail(codes::kUnknownField, "'filter_ut' applies to filter UT only");
+    }
+    a.filter_ut = detail::parse_ut(*u, model.state_dim());
+  }
+  return a;
+}
+
+void check_same_dims(const Model& truth, const Model& model, const Field& f) {
+  if (truth.state_dim() != model.state_dim() || truth.control_dim() != model.control_dim() ||
+      truth.obs_dim() != model.obs_dim()) {
+    f.fail(codes::kWrongDimension, "the true model must have the agent model's dimensions (D_x " +
+                                       std::to_string(model.state_dim()) + ", D_u " +
+                                       std::to_string(model.control_dim()) + ", D_y " +
+                                       std::to_string(model.obs_dim()) + ")");
+  }
+}
+
+// Replace non-finite numbers by null (stored results: e.g. a standard error
+// over one repetition); iterative.
+void nullify_non_finite(json& root) {
+  std::vector<json*> todo{&root};
+  while (!todo.empty()) {
+    json* j = todo.back();
+    todo.pop_back();
+    if (j->is_number_float()) {
+      if (!std::isfinite(j->get<double>())) *j = nullptr;
+    } else if (j->is_array() || j->is_object()) {
+      for (auto& e : *j) todo.push_back(&e);
+    }
+  }
+}
+
+}  // namespace
+
+RunSpec parse_run(const json& request, const Limits& limits) {
+  const Field r(request, "");
+  r.allow_only({"name", "preset", "scenario", "agents", "repetitions", "seed", "lost_threshold"},
+               "a run request");
+  std::string preset;
+  Scenario base;
+  bool have_base = false;
+  if (auto p = r.optional("preset")) {
+    preset = p->choice<std::string>({{"kouw2024", "kouw2024"}, {"mpc_example", "mpc_example"}},
+                                    "preset");
+    base = preset == "kouw2024" ? presets::kouw2024() : presets::mpc_example();
+    have_base = true;
+  }
+
+  // The preset's scenario in wire form, with the request's fields over it.
+  json merged = have_base ? scenario_json(base) : json::object();
+  if (auto s = r.optional("scenario")) {
+    s->allow_only({"model", "true_model", "initial_state", "initial_belief", "goal", "steps",
+                   "horizon", "control_bounds", "solver", "warm_start"},
+                  "scenario");
+    for (auto it = s->value().begin(); it != s->value().end(); ++it) {
+      if (it.key() == "model" && it.value().is_object() && merged.contains("model")) {
+        json& m = merged["model"];
+        for (auto mt = it.value().begin(); mt != it.value().end(); ++mt) m[mt.key()] = mt.value();
+      } else {
+        merged[it.key()] = it.value();
+      }
+    }
+  } else if (!have_base) {
+    detail::reject(codes::kMissingField, "missing required field 'scenario' (or give a 'preset')",
+                   "/scenario");
+  }
+
+  const Field sc(merged, "/scenario");
+  Scenario scen;
+  scen.model = detail::parse_model(sc.required("model"));
+  const int dx = scen.model.state_dim();
+  if (auto t = sc.optional("true_model")) {
+    scen.true_model = detail::parse_model(*t);
+    check_same_dims(*scen.true_model, scen.model, *t);
+  }
+  scen.initial_state =
+      sc.required("initial_state").vector<StateVec>(dx, "D_x = " + std::to_string(dx));
+  scen.initial_belief = detail::parse_belief(sc.required("initial_belief"), scen.model);
+  const detail::GoalWire goal = detail::parse_goal(sc.required("goal"), scen.model);
+  scen.goal = goal.goal;
+  scen.steps = 30;
+  if (auto st = sc.optional("steps")) scen.steps = st->limited(1, limits.max_steps, "--max-steps");
+  scen.plan = detail::parse_plan_options(sc, scen.model, limits);
+  scen.warm_start = WarmStart::kZeros;
+  if (auto w = sc.optional("warm_start")) {
+    scen.warm_start = w->choice<WarmStart>(
+        {{"zeros", WarmStart::kZeros}, {"shift", WarmStart::kShift}}, "warm start");
+  }
+  scen.lost_threshold = have_base ? base.lost_threshold : 0.5;
+  if (auto l = r.optional("lost_threshold")) scen.lost_threshold = l->positive();
+  if (const Status st = scen.validate(); !st.ok()) {
+    detail::core_failure(st, "/scenario", "invalid scenario");
+  }
+
+  std::vector<Agent> agents;
+  if (auto fa = r.optional("agents")) {
+    for (const Field& a : fa->elements(1, kMaxAgents, "agents")) {
+      agents.push_back(parse_agent(a, preset, scen.model, goal));
+    }
+  } else if (preset == "kouw2024") {
+    for (const char* n : {"EFE1", "EFE2", "EFER"}) {
+      agents.push_back(shorthand_agent(n, preset, scen.model, goal, r));
+    }
+  } else if (preset == "mpc_example") {
+    agents.push_back(shorthand_agent("MPC", preset, scen.model, goal, r));
+  } else {
+    detail::reject(codes::kMissingField, "missing required field 'agents'", "/agents");
+  }
+  {
+    std::set<std::string> names;
+    for (std::size_t i = 0; i < agents.size(); ++i) {
+      if (!names.insert(agents[i].name).second) {
+        detail::reject(codes::kDuplicateValue,
+                       "agent name '" + agents[i].name + "' appears more than once",
+                       "/agents/" + std::to_string(i));
+      }
+    }
+  }
+
+  RunSpec spec;
+  spec.scenario = std::move(scen);
+  spec.agents = std::move(agents);
+  spec.repetitions = std::min(kDefaultRepetitions, limits.max_repetitions);
+  if (auto n = r.optional("repetitions")) {
+    spec.repetitions = n->limited(1, limits.max_repetitions, "--max-repetitions");
+  }
+  spec.seed = 1;
+  if (auto s = r.optional("seed")) spec.seed = s->unsigned64();
+  spec.name = preset.empty() ? "run" : preset;
+  if (auto n = r.optional("name")) spec.name = n->string(200);
+
+  json config = json::object();
+  config["name"] = spec.name;
+  if (!preset.empty()) config["preset"] = preset;
+  config["scenario"] = scenario_json(spec.scenario);
+  json agent_list = json::array();
+  for (const Agent& a : spec.agents) agent_list.push_back(agent_json(a));
+  config["agents"] = std::move(agent_list);
+  config["repetitions"] = spec.repetitions;
+  config["seed"] = spec.seed;
+  config["lost_threshold"] = spec.scenario.lost_threshold;
+  spec.config_hash = sha256_hex(dump(config));
+  spec.config = std::move(config);
+  return spec;
+}
+
+RunSpec run_from_config(const json& config, const Limits& limits) {
+  if (!config.is_object()) {
+    throw ApiError(400, codes::kNotAnObject, "a stored run config must be a JSON object");
+  }
+  return parse_run(config, limits);
+}
+
+json trial_to_json(const Trial& trial) {
+  json j = json::object();
+  j["true_states"] = json::array();
+  for (const auto& x : trial.true_states) j["true_states"].push_back(json(x));
+  j["observations"] = json::array();
+  for (const auto& y : trial.observations) j["observations"].push_back(json(y));
+  j["controls"] = json::array();
+  for (const auto& u : trial.controls) j["controls"].push_back(json(u));
+  j["estimates"] = json::array();
+  for (const auto& g : trial.estimates) j["estimates"].push_back(json(g));
+  j["planned"] = json::array();
+  for (const auto& p : trial.planned) j["planned"].push_back(json(p));
+  j["solver_status"] = json::array();
+  for (const auto s : trial.solver_status) j["solver_status"].push_back(solver_status_name(s));
+  j["plan_ms"] = trial.plan_ms;
+  j["evaluations"] = trial.evaluations;
+  j["completed_steps"] = trial.completed_steps;
+  json status = json::object();
+  status["ok"] = trial.status.ok();
+  status["code"] = code_name(trial.status.code);
+  status["message"] = trial.status.message;
+  j["status"] = std::move(status);
+  nullify_non_finite(j);
+  return j;
+}
+
+json summary_to_json(const AgentSummary& s) {
+  json j = json::object();
+  j["name"] = s.name;
+  j["repetitions"] = s.repetitions;
+  j["failed_trials"] = s.failed_trials;
+  j["final_distance_mean"] = s.final_distance_mean;
+  j["final_distance_se"] = s.final_distance_se;
+  j["min_station_distance_mean"] = s.min_station_distance_mean;
+  j["min_station_distance_se"] = s.min_station_distance_se;
+  j["estimation_error_mean"] = s.estimation_error_mean;
+  j["estimation_error_se"] = s.estimation_error_se;
+  j["lost_fraction"] = s.lost_fraction;
+  j["plan_ms_median"] = s.plan_ms_median;
+  j["plan_ms_p90"] = s.plan_ms_p90;
+  j["plan_ms_max"] = s.plan_ms_max;
+  j["evaluations_mean"] = s.evaluations_mean;
+  j["unusable_plans"] = s.unusable_plans;
+  json traj = json::object();
+  traj["true_mean"] = s.true_mean;
+  traj["true_se"] = s.true_se;
+  traj["estimate_mean"] = s.estimate_mean;
+  traj["estimate_se"] = s.estimate_se;
+  j["trajectory"] = std::move(traj);
+  nullify_non_finite(j);
+  return j;
+}
+
+}  // namespace efeplan::api
+
+namespace efeplan::api {
+
+json run_to_json(const RunRecord& run) {
+  json j = json::object();
+  j["id"] = run.id;
+  j["name"] = run.name;
+  j["status"] = run.status;
+  j["created_at"] = run.created_at;
+  j["updated_at"] = run.updated_at;
+  json progress = json::object();
+  progress["completed"] = run.completed;
+  progress["total"] = run.total;
+  j["progress"] = std::move(progress);
+  j["config_hash"] = run.config_hash;
+  if (!run.config.is_null()) j["config"] = run.config;
+  j["summary"] = run.summary.is_null() ? json(nullptr) : run.summary;
+  j["error"] = run.error.empty() ? json(nullptr) : json(run.error);
+  return j;
+}
+
+json run_list_to_json(const std::vector<RunRecord>& runs, int limit, int offset, int total) {
+  json list = json::array();
+  for (const RunRecord& r : runs) {
+    RunRecord brief = r;
+    brief.config = nullptr;
+    list.push_back(run_to_json(brief));
+  }
+  json j = json::object();
+  j["runs"] = std::move(list);
+  j["limit"] = limit;
+  j["offset"] = offset;
+  j["total"] = total;
+  return j;
+}
+
+json trajectory_entry(const std::string& agent, int rep, const json& trial) {
+  json j = trial.is_object() ? trial : json::object();
+  j["agent"] = agent;
+  j["rep"] = rep;
+  return j;
+}
+
+json trajectories_to_json(const std::string& run_id, const std::vector<json>& entries) {
+  json j = json::object();
+  j["id"] = run_id;
+  j["trajectories"] = entries;
+  return j;
+}
+
+}  // namespace efeplan::api

@@ -1,0 +1,501 @@
+#include "wire.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "efeplan/linalg.hpp"
+
+namespace efeplan {
+
+using nlohmann::json;
+
+void to_json(json& j, const Gaussian& g) {
+  j = json::object();
+  j["mean"] = g.mean;
+  j["cov"] = g.cov;
+}
+
+void to_json(json& j, const LinearDynamics& d) {
+  j = json::object();
+  j["A"] = d.A;
+  j["B"] = d.B;
+  j["Q"] = d.Q;
+}
+
+void to_json(json& j, const Model& m) {
+  json sensor = json::object();
+  sensor["type"] = api::detail::sensor_type_name(m.sensor.kind());
+  switch (m.sensor.kind()) {
+    case Sensor::Kind::kRangeBearing:
+    case Sensor::Kind::kRange:
+    case Sensor::Kind::kBearing:
+      sensor["station"] = m.sensor.station(0);
+      break;
+    case Sensor::Kind::kBeacons: {
+      json st = json::array();
+      for (int i = 0; i < m.sensor.num_stations(); ++i) st.push_back(json(m.sensor.station(i)));
+      sensor["stations"] = std::move(st);
+      break;
+    }
+    case Sensor::Kind::kPosition:
+      break;
+  }
+  sensor["R"] = m.R;
+  if (m.sensor.kind() != Sensor::Kind::kPosition) sensor["min_range"] = m.sensor.min_range();
+  j = json::object();
+  j["dynamics"] = m.dynamics;
+  j["sensor"] = std::move(sensor);
+}
+
+void to_json(json& j, const Goal& g) {
+  j = json::object();
+  j["mean"] = g.mean;
+  j["cov"] = g.cov;
+}
+
+void to_json(json& j, const UtParams& ut) {
+  j = json::object();
+  j["alpha"] = ut.alpha;
+  j["beta"] = ut.beta;
+  j["kappa"] = ut.kappa;
+  j["sqrt"] = api::detail::sqrt_name(ut.sqrt);
+}
+
+void to_json(json& j, const Objective& o) {
+  j = json::object();
+  if (o.kind == Objective::Kind::kMpc) {
+    j["agent"] = "MPC";
+    j["control_precision"] = o.control_precision;
+    j["cost_matrix"] = o.cost_matrix;
+    j["goal_state"] = o.goal_state;
+    return;
+  }
+  j["approximation"] = api::detail::approximation_wire_name(o.approximation);
+  j["ambiguity"] = o.ambiguity;
+  j["control_precision"] = o.control_precision;
+  j["wrap_angles"] = o.wrap_angles;
+  if (o.approximation == Approximation::kUT) j["ut"] = o.ut;
+}
+
+void to_json(json& j, const ControlBounds& b) {
+  j = json::object();
+  j["lower"] = b.lower;
+  j["upper"] = b.upper;
+}
+
+void to_json(json& j, const SolverOptions& s) {
+  j = json::object();
+  j["algorithm"] = api::detail::algorithm_wire_name(s.algorithm);
+  j["max_evaluations"] = s.max_evaluations;
+  j["relative_tolerance"] = s.relative_tolerance;
+  j["absolute_tolerance"] = s.absolute_tolerance;
+  j["x_tolerance"] = s.x_tolerance;
+  j["time_limit_ms"] = s.time_limit_ms;
+}
+
+}  // namespace efeplan
+
+namespace efeplan::api::detail {
+
+namespace {
+
+constexpr int kMaxSolverEvaluations = 100000;
+constexpr double kMaxTimeLimitMs = 60000.0;
+
+std::string num(double v) { return json(v).dump(); }
+
+template <typename M>
+M covariance(const Field& f, int n, std::string_view what, bool semidefinite) {
+  M m = f.matrix<M>(n, n, what);
+  if (!is_symmetric(m, 1e-9)) {
+    Eigen::Index bi = 0, bj = 0;
+    (m - m.transpose()).cwiseAbs().maxCoeff(&bi, &bj);
+    if (bi > bj) std::swap(bi, bj);
+    f.fail(codes::kNotSymmetric, "the matrix must be symmetric (to a relative 1e-9): entry [" +
+                                     std::to_string(bi) + "][" + std::to_string(bj) + "] is " +
+                                     num(m(bi, bj)) + " but [" + std::to_string(bj) + "][" +
+                                     std::to_string(bi) + "] is " + num(m(bj, bi)));
+  }
+  symmetrize(m);
+  if (!semidefinite) {
+    Eigen::LLT<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, M::MaxRowsAtCompileTime,
+                             M::MaxColsAtCompileTime>>
+        llt(m.rows());
+    if (!checked_llt(m, llt)) {
+      f.fail(codes::kNotPositiveDefinite,
+             "the covariance must be positive definite (its Cholesky factorisation fails)");
+    }
+  } else {
+    Eigen::SelfAdjointEigenSolver<M> eig(m, Eigen::EigenvaluesOnly);
+    const double lo = eig.eigenvalues().minCoeff();
+    const double scale = std::max(1.0, eig.eigenvalues().cwiseAbs().maxCoeff());
+    if (eig.info() != Eigen::Success || lo < -1e-12 * scale) {
+      f.fail(codes::kNotPositiveSemidefinite,
+             "the matrix must be positive semi-definite; its smallest eigenvalue is " + num(lo));
+    }
+  }
+  return m;
+}
+
+std::string dims(const char* name, int n) { return std::string(name) + " = " + std::to_string(n); }
+
+}  // namespace
+
+StateMat state_covariance(const Field& f, int n, std::string_view what, bool semidefinite) {
+  return covariance<StateMat>(f, n, what, semidefinite);
+}
+
+ObsMat obs_covariance(const Field& f, int n, std::string_view what) {
+  return covariance<ObsMat>(f, n, what, false);
+}
+
+const char* approximation_wire_name(Approximation a) {
+  switch (a) {
+    case Approximation::kET1:
+      return "ET1";
+    case Approximation::kET2:
+      return "ET2";
+    case Approximation::kUT:
+      return "UT";
+  }
+  return "ET2";
+}
+
+const char* sensor_type_name(Sensor::Kind k) {
+  switch (k) {
+    case Sensor::Kind::kRangeBearing:
+      return "range_bearing";
+    case Sensor::Kind::kRange:
+      return "range";
+    case Sensor::Kind::kBearing:
+      return "bearing";
+    case Sensor::Kind::kBeacons:
+      return "beacons";
+    case Sensor::Kind::kPosition:
+      return "position";
+  }
+  return "position";
+}
+
+const char* algorithm_wire_name(Algorithm a) {
+  switch (a) {
+    case Algorithm::kSLSQP:
+      return "LD_SLSQP";
+    case Algorithm::kLBFGS:
+      return "LD_LBFGS";
+    case Algorithm::kMMA:
+      return "LD_MMA";
+    case Algorithm::kCCSAQ:
+      return "LD_CCSAQ";
+    case Algorithm::kTNewton:
+      return "LD_TNEWTON";
+    case Algorithm::kVar2:
+      return "LD_VAR2";
+  }
+  return "LD_SLSQP";
+}
+
+const char* sqrt_name(UtParams::Sqrt s) {
+  return s == UtParams::Sqrt::kCholesky ? "cholesky" : "symmetric";
+}
+
+void core_failure(const Status& s, const std::string& path, std::string_view what) {
+  std::string message(what);
+  if (!s.message.empty()) message += ": " + s.message;
+  switch (s.code) {
+    case Code::kCancelled:
+      throw ApiError(503, "cancelled", message, path);
+    case Code::kSingularSensor:
+      reject(codes::kSingularSensor, message, path);
+    case Code::kNotPositiveDefinite:
+      reject(codes::kNotPositiveDefinite, message, path);
+    case Code::kNonFinite:
+      reject(codes::kNumericalFailure, message, path);
+    case Code::kInvalidArgument:
+    case Code::kOk:
+      break;
+  }
+  reject(codes::kInvalidValue, message, path);
+}
+
+Approximation parse_approximation(const Field& f) {
+  return f.choice<Approximation>(
+      {{"ET1", Approximation::kET1}, {"ET2", Approximation::kET2}, {"UT", Approximation::kUT}},
+      "approximation");
+}
+
+UtParams parse_ut(const Field& f, int dx) {
+  f.allow_only({"alpha", "beta", "kappa", "sqrt"}, "ut");
+  UtParams ut;
+  if (auto a = f.optional("alpha")) ut.alpha = a->positive();
+  if (auto b = f.optional("beta")) ut.beta = b->number();
+  if (auto k = f.optional("kappa")) {
+    ut.kappa = k->number();
+    if (!(dx + ut.kappa > 0)) {
+      k->fail(codes::kOutOfRange,
+              "kappa must exceed -D_x = " + std::to_string(-dx) +
+                  " so that the sigma-point scale alpha^2 (D_x + kappa) is positive");
+    }
+  }
+  if (auto s = f.optional("sqrt")) {
+    ut.sqrt = s->choice<UtParams::Sqrt>(
+        {{"symmetric", UtParams::Sqrt::kSymmetric}, {"cholesky", UtParams::Sqrt::kCholesky}},
+        "square root");
+  }
+  if (const Status st = ut.validate(dx); !st.ok()) core_failure(st, f.path(), "invalid ut");
+  return ut;
+}
+
+LinearDynamics parse_dynamics(const Field& f) {
+  f.expect_object();
+  LinearDynamics d;
+  if (f.has("preset")) {
+    f.allow_only({"preset", "dt", "sigma"}, "a dynamics preset");
+    f.required("preset").choice<int>({{"double_integrator_2d", 0}}, "dynamics preset");
+    double dt = 0.5;
+    Vec2 sigma(0.1, 0.1);
+    if (auto t = f.optional("dt")) dt = t->positive();
+    if (auto s = f.optional("sigma")) {
+      sigma = s->eigen<Vec2>();
+      for (int i = 0; i < 2; ++i) {
+        if (sigma(i) < 0) {
+          reject(codes::kOutOfRange, "sigma must not be negative",
+                 s->path_to(static_cast<std::size_t>(i)));
+        }
+      }
+    }
+    d = double_integrator_2d(dt, sigma(0), sigma(1));
+  } else {
+    f.allow_only({"A", "B", "Q"}, "dynamics (or give 'preset')");
+    const Field fa = f.required("A");
+    d.A = fa.matrix<StateMat>(-1, -1, "");
+    if (d.A.rows() != d.A.cols()) {
+      fa.fail(codes::kWrongDimension, "A must be square, got " + std::to_string(d.A.rows()) +
+                                          " rows of " + std::to_string(d.A.cols()));
+    }
+    const int dx = static_cast<int>(d.A.rows());
+    if (dx < 2) {
+      fa.fail(codes::kWrongDimension,
+              "the state needs at least 2 components (the sensors read the position x1, x2)");
+    }
+    d.B = f.required("B").matrix<InputMat>(dx, -1, dims("D_x", dx));
+    d.Q = state_covariance(f.required("Q"), dx, dims("D_x", dx), /*semidefinite=*/true);
+  }
+  if (const Status st = d.validate(); !st.ok()) core_failure(st, f.path(), "invalid dynamics");
+  return d;
+}
+
+namespace {
+
+void parse_sensor(const Field& f, Model& model) {
+  f.expect_object();
+  const auto kind =
+      f.required("type").choice<Sensor::Kind>({{"range_bearing", Sensor::Kind::kRangeBearing},
+                                               {"range", Sensor::Kind::kRange},
+                                               {"bearing", Sensor::Kind::kBearing},
+                                               {"beacons", Sensor::Kind::kBeacons},
+                                               {"position", Sensor::Kind::kPosition}},
+                                              "sensor type");
+  switch (kind) {
+    case Sensor::Kind::kRangeBearing:
+    case Sensor::Kind::kRange:
+    case Sensor::Kind::kBearing: {
+      f.allow_only({"type", "station", "R", "min_range"}, "this sensor");
+      const Vec2 s = f.required("station").eigen<Vec2>();
+      model.sensor = kind == Sensor::Kind::kRangeBearing ? Sensor::range_bearing(s)
+                     : kind == Sensor::Kind::kRange      ? Sensor::range(s)
+                                                         : Sensor::bearing(s);
+      break;
+    }
+    case Sensor::Kind::kBeacons: {
+      f.allow_only({"type", "stations", "R", "min_range"}, "this sensor");
+      std::vector<Vec2> stations;
+      for (const Field& s : f.required("stations").elements(1, kMaxStations, "stations")) {
+        stations.push_back(s.eigen<Vec2>());
+      }
+      model.sensor = Sensor::beacons(stations);
+      break;
+    }
+    case Sensor::Kind::kPosition:
+      f.allow_only({"type", "R"}, "this sensor");
+      model.sensor = Sensor::position();
+      break;
+  }
+  if (auto r = f.optional("min_range")) model.sensor.set_min_range(r->positive());
+  if (const Status st = model.sensor.validate(); !st.ok()) {
+    core_failure(st, f.path(), "invalid sensor");
+  }
+  const int dy = model.sensor.dim();
+  model.R = obs_covariance(f.required("R"), dy,
+                           dims("D_y", dy) + " for a " + sensor_type_name(kind) + " sensor");
+}
+
+}  // namespace
+
+Model parse_model(const Field& f) {
+  f.allow_only({"dynamics", "sensor"}, "model");
+  Model m;
+  m.dynamics = parse_dynamics(f.required("dynamics"));
+  parse_sensor(f.required("sensor"), m);
+  if (const Status st = m.validate(); !st.ok()) core_failure(st, f.path(), "invalid model");
+  return m;
+}
+
+Gaussian parse_belief(const Field& f, const Model& model) {
+  f.allow_only({"mean", "cov"}, "a Gaussian");
+  const int dx = model.state_dim();
+  Gaussian g;
+  g.mean = f.required("mean").vector<StateVec>(dx, dims("D_x", dx));
+  g.cov = state_covariance(f.required("cov"), dx, dims("D_x", dx));
+  return g;
+}
+
+GoalWire parse_goal(const Field& f, const Model& model) {
+  f.allow_only({"mean", "state", "cov"}, "goal");
+  const int dx = model.state_dim(), dy = model.obs_dim();
+  GoalWire out;
+  if (f.one_of("mean", "state")) {
+    out.goal.mean = f.required("mean").vector<ObsVec>(dy, dims("D_y", dy));
+  } else {
+    const Field fs = f.required("state");
+    const auto x = fs.vector<StateVec>(dx, dims("D_x", dx));
+    if (const Status st = model.sensor.value(x, out.goal.mean); !st.ok()) {
+      core_failure(st, fs.path(), "the goal state's observation g(state) is not defined");
+    }
+    if (!out.goal.mean.allFinite()) {
+      fs.fail(codes::kNumericalFailure,
+              "the goal state's observation g(state) is not finite (the state or the stations are "
+              "too far out)");
+    }
+    out.state = x;
+  }
+  out.goal.cov = obs_covariance(f.required("cov"), dy, dims("D_y", dy));
+  return out;
+}
+
+std::optional<Objective> shorthand_objective(std::string_view name, int dx) {
+  if (name != "EFE1" && name != "EFE2" && name != "EFER" && name != "EFEU" && name != "MPC") {
+    return std::nullopt;
+  }
+  return agent_objective(name, dx);
+}
+
+Objective parse_objective(const Field& f, const Model& model, const StateVec* goal_state) {
+  f.expect_object();
+  const int dx = model.state_dim();
+  Objective o;
+  if (!f.one_of("approximation", "agent")) {
+    const Field fa = f.required("agent");
+    const auto name = fa.choice<std::string>(
+        {{"EFE1", "EFE1"}, {"EFE2", "EFE2"}, {"EFER", "EFER"}, {"EFEU", "EFEU"}, {"MPC", "MPC"}},
+        "agent");
+    const auto base = shorthand_objective(name, dx);
+    if (!base) fa.fail(codes::kUnknownValue, "unknown agent '" + name + "'");
+    o = *base;
+    if (o.kind == Objective::Kind::kMpc) {
+      f.allow_only({"agent", "control_precision", "cost_matrix", "goal_state"}, "an MPC objective");
+      if (auto c = f.optional("cost_matrix")) {
+        o.cost_matrix = state_covariance(*c, dx, dims("D_x", dx), /*semidefinite=*/true);
+      }
+      if (auto g = f.optional("goal_state")) {
+        o.goal_state = g->vector<StateVec>(dx, dims("D_x", dx));
+      } else if (goal_state != nullptr) {
+        o.goal_state = *goal_state;
+      } else {
+        reject(codes::kMissingField,
+               "the MPC objective needs 'goal_state' (or a goal given as {state, cov})",
+               f.path_to("goal_state"));
+      }
+    } else if (o.approximation == Approximation::kUT) {
+      f.allow_only({"agent", "control_precision", "wrap_angles", "ut"}, "this objective");
+    } else {
+      f.allow_only({"agent", "control_precision", "wrap_angles"}, "this objective");
+    }
+  } else {
+    o.kind = Objective::Kind::kEfe;
+    o.approximation = parse_approximation(f.required("approximation"));
+    if (o.approximation == Approximation::kUT) {
+      f.allow_only({"approximation", "ambiguity", "control_precision", "wrap_angles", "ut"},
+                   "objective");
+    } else {
+      f.allow_only({"approximation", "ambiguity", "control_precision", "wrap_angles"},
+                   "objective ('ut' applies to approximation UT only)");
+    }
+    o.ambiguity = true;
+    o.control_precision = 1e-8;
+    o.wrap_angles = true;
+    o.ut = UtParams{};
+    if (auto a = f.optional("ambiguity")) o.ambiguity = a->boolean();
+  }
+  if (auto c = f.optional("control_precision")) o.control_precision = c->positive();
+  if (auto w = f.optional("wrap_angles")) o.wrap_angles = w->boolean();
+  if (auto u = f.optional("ut")) o.ut = parse_ut(*u, dx);
+  if (const Status st = o.validate(model); !st.ok()) {
+    core_failure(st, f.path(), "invalid objective");
+  }
+  return o;
+}
+
+ControlBounds parse_bounds(const Field& f, int du) {
+  f.allow_only({"lower", "upper"}, "control_bounds");
+  ControlBounds b;
+  b.lower = f.required("lower").vector<ControlVec>(du, dims("D_u", du));
+  const Field fu = f.required("upper");
+  b.upper = fu.vector<ControlVec>(du, dims("D_u", du));
+  for (int i = 0; i < du; ++i) {
+    if (b.lower(i) > b.upper(i)) {
+      reject(codes::kInvalidBounds,
+             "upper bound " + num(b.upper(i)) + " is below the lower bound " + num(b.lower(i)),
+             fu.path_to(static_cast<std::size_t>(i)));
+    }
+  }
+  if (const Status st = b.validate(du); !st.ok()) {
+    core_failure(st, f.path(), "invalid control bounds");
+  }
+  return b;
+}
+
+SolverOptions parse_solver(const Field& f) {
+  f.allow_only({"algorithm", "max_evaluations", "relative_tolerance", "absolute_tolerance",
+                "x_tolerance", "time_limit_ms"},
+               "solver");
+  SolverOptions s;
+  if (auto a = f.optional("algorithm")) {
+    s.algorithm = a->choice<Algorithm>({{"LD_SLSQP", Algorithm::kSLSQP},
+                                        {"LD_LBFGS", Algorithm::kLBFGS},
+                                        {"LD_MMA", Algorithm::kMMA},
+                                        {"LD_CCSAQ", Algorithm::kCCSAQ},
+                                        {"LD_TNEWTON", Algorithm::kTNewton},
+                                        {"LD_VAR2", Algorithm::kVar2}},
+                                       "algorithm");
+  }
+  if (auto m = f.optional("max_evaluations")) {
+    s.max_evaluations = static_cast<int>(m->integer(1, kMaxSolverEvaluations));
+  }
+  if (auto t = f.optional("relative_tolerance")) s.relative_tolerance = t->non_negative();
+  if (auto t = f.optional("absolute_tolerance")) s.absolute_tolerance = t->non_negative();
+  if (auto t = f.optional("x_tolerance")) s.x_tolerance = t->non_negative();
+  if (auto t = f.optional("time_limit_ms")) s.time_limit_ms = t->number_in(0, kMaxTimeLimitMs);
+  if (const Status st = s.validate(); !st.ok()) core_failure(st, f.path(), "invalid solver");
+  return s;
+}
+
+PlanOptions parse_plan_options(const Field& request, const Model& model, const Limits& limits) {
+  const int du = model.control_dim();
+  PlanOptions p;
+  p.horizon = request.required("horizon").limited(1, limits.max_horizon, "--max-horizon");
+  p.bounds = ControlBounds::symmetric(du, 1.0);
+  if (auto b = request.optional("control_bounds")) p.bounds = parse_bounds(*b, du);
+  p.solver = SolverOptions{};
+  if (auto s = request.optional("solver")) p.solver = parse_solver(*s);
+  if (auto u = request.optional("initial_controls")) {
+    p.initial_controls = u->matrix<Eigen::MatrixXd>(
+        p.horizon, du, "horizon x D_u = " + std::to_string(p.horizon) + " x " + std::to_string(du));
+  }
+  return p;
+}
+
+}  // namespace efeplan::api::detail
