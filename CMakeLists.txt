@@ -44,7 +44,10 @@ add_library(efeplan::warnings ALIAS efeplan_warnings)
 target_compile_options(efeplan_warnings INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Woverloaded-virtual -Wcast-align
   -Wnull-dereference -Wimplicit-fallthrough -Wmissing-declarations
-  $<$<BOOL:${EFEPLAN_WERROR}>:-Werror>)
+  $<$<BOOL:${EFEPLAN_WERROR}>:-Werror>
+  # GCC 12 at -O3 reports a false -Wrestrict inside std::string's operator+
+  # (GCC bug 105329, fixed in 13).
+  $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-restrict>)
 
 if(EFEPLAN_SANITIZE)
   add_compile_options(-fsanitize=${EFEPLAN_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)

@@ -1,0 +1,55 @@
+// Server configuration: command-line flags with environment fallbacks
+// (flag > environment > default), printed once at start-up.
+#pragma once
+
+#include <cstddef>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace efeplan::server {
+
+struct Config {
+  std::string host = "127.0.0.1";
+  int port = 8080;  // 0: any free port
+  std::string db = "./data/efeplan.db";
+  std::string web_root;         // empty: default_web_root()
+  std::string api_key;          // empty: no authentication
+  int threads = 16;             // HTTP worker threads (each serves one connection at a time)
+  int workers = 1;              // run workers: runs executing at once
+  int run_threads = 1;          // threads per run (trials of one run in parallel)
+  std::size_t queue_size = 16;  // runs that may wait
+  int max_horizon = 50;
+  int max_repetitions = 1000;
+  int max_grid = 250;
+  int max_steps = 500;
+  std::size_t max_body = 1 << 20;
+  int keep_alive_max = 100;        // requests per connection
+  int shutdown_timeout_ms = 5000;  // bound for in-flight work on SIGINT/SIGTERM
+  bool access_log = true;
+};
+
+struct ParseResult {
+  std::optional<Config> config;  // nullopt: exit with `exit_code`
+  int exit_code = 0;
+  std::string output;         // --help text (stdout) or the error (stderr)
+  bool show_version = false;  // --version: main prints it
+};
+
+// argv and an environment lookup (getenv in main, a map in tests).
+ParseResult parse_config(const std::vector<std::string>& args,
+                         const std::function<std::optional<std::string>(const char*)>& env);
+
+std::string usage();
+
+// The settings, one per line, as printed at start-up. The API key is never
+// shown: only whether one is set.
+std::string describe(const Config& config);
+
+// Where the dashboard's files are when --web-root is not given: the
+// installed share/efeplan/web beside the executable's prefix if it exists,
+// else the web/ folder of the source tree this binary was built from.
+std::string default_web_root();
+
+}  // namespace efeplan::server

@@ -1,0 +1,60 @@
+// The v1 routes on a cpp-httplib server. Handlers are thin: read the body,
+// parse it (api::parse_body), call the api layer or the run service, dump the
+// answer. Every error goes through map_exception; unknown routes get 404 and
+// known routes with another method 405, both as JSON.
+#pragma once
+
+#include <chrono>
+#include <string>
+
+#include "efeplan/api/api.hpp"
+// After Eigen (via api.hpp): glibc's <resolv.h>, which httplib.h pulls in,
+// defines a macro `_res` that breaks Eigen's headers when they come later.
+#include <httplib.h>
+#include "efeplan/server/config.hpp"
+#include "efeplan/server/metrics.hpp"
+#include "efeplan/server/queue.hpp"
+#include "efeplan/server/runs.hpp"
+#include "efeplan/server/static_files.hpp"
+#include "efeplan/server/store.hpp"
+
+namespace efeplan::server {
+
+api::Limits limits_from(const Config& config);
+
+class Routes {
+ public:
+  Routes(const Config& config, Store& store, JobQueue& queue, RunService& runs, Metrics& metrics);
+
+  // Installs the handlers, the error and exception handlers, the logger and
+  // the server settings (thread pool, body limit, timeouts).
+  void install(httplib::Server& svr);
+
+ private:
+  void on_request_start(const httplib::Request& req, httplib::Response& res) const;
+  void on_request_end(const httplib::Request& req, const httplib::Response& res);
+  // Bodies of 404/405/413/400 responses that cpp-httplib produced itself.
+  void fill_error(const httplib::Request& req, httplib::Response& res) const;
+  // 401 (no key on /v1/), 405 (known route, other method, with Allow) or
+  // 404 for a request no handler took; sets the headers on `res`.
+  api::ApiError unrouted(const httplib::Request& req, httplib::Response& res) const;
+
+  // Marks the route, checks the API key for /v1/.
+  void begin(const char* route, const httplib::Request& req) const;
+  std::string read_body(const httplib::Request& req, const httplib::ContentReader& reader) const;
+
+  void serve_static(const httplib::Request& req, httplib::Response& res) const;
+  void metrics_text(httplib::Response& res) const;
+
+  const Config& config_;
+  api::Limits limits_;
+  Store& store_;
+  JobQueue& queue_;
+  RunService& runs_;
+  Metrics& metrics_;
+  StaticFiles static_files_;
+  std::string openapi_text_;
+  std::chrono::steady_clock::time_point started_;
+};
+
+}  // namespace efeplan::server

@@ -1,0 +1,78 @@
+// Monte Carlo runs as a service: validates a request (api::parse_run), writes
+// the run row, queues it, executes it on a worker with the numerical core's
+// run_monte_carlo, and stores every finished trial in its own transaction and
+// the summary at the end. Reads come back in the wire forms of the api layer.
+#pragma once
+
+#include <chrono>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <string>
+
+#include "efeplan/api/api.hpp"
+#include "efeplan/server/queue.hpp"
+#include "efeplan/server/store.hpp"
+
+namespace efeplan::server {
+
+// The server is saturated: answered with 503 (or 429) and a Retry-After.
+class SaturatedError : public api::ApiError {
+ public:
+  SaturatedError(int status, std::string code, std::string message, int retry_after_s)
+      : api::ApiError(status, std::move(code), std::move(message)), retry_after_s_(retry_after_s) {}
+  [[nodiscard]] int retry_after_s() const { return retry_after_s_; }
+
+ private:
+  int retry_after_s_;
+};
+
+class RunService {
+ public:
+  struct Options {
+    api::Limits limits;
+    int run_threads = 1;
+    // How long DELETE waits for a running run to reach its next cancellation
+    // check (the core checks at every planning step).
+    std::chrono::milliseconds cancel_wait{3000};
+  };
+
+  RunService(Store& store, JobQueue& queue, Options options);
+
+  // POST /v1/runs: {"id", "status": "queued", "config_hash"}. Throws ApiError
+  // (422 for a bad request, 503 SaturatedError when the queue is full); on any
+  // failure nothing is left in the store.
+  api::json submit(const api::json& request);
+
+  // Start-up: queued runs of an earlier process go back on the queue (from
+  // their stored config). Returns how many.
+  int resume_queued();
+
+  // GET /v1/runs/{id}; throws 404.
+  [[nodiscard]] api::json get(const std::string& id) const;
+  // GET /v1/runs, newest first.
+  [[nodiscard]] api::json list(int limit, int offset) const;
+  // GET /v1/runs/{id}/trajectories; throws 404.
+  [[nodiscard]] api::json trajectories(const std::string& id, const TrialFilter& filter) const;
+  // DELETE /v1/runs/{id}: cancels it if queued or running, then removes it.
+  // Returns the status it had. Throws 404.
+  std::string remove(const std::string& id);
+
+ private:
+  void execute(const std::string& id, const api::RunSpec& spec, const CancelToken& token);
+  bool enqueue(JobQueue::Reservation&& slot, const std::string& id,
+               const std::shared_ptr<const api::RunSpec>& spec);
+  std::string new_id();
+
+  Store& store_;
+  JobQueue& queue_;
+  Options options_;
+  std::mutex id_mutex_;
+  std::mt19937_64 id_rng_;
+};
+
+// RFC 3339 UTC with milliseconds: 2026-01-31T12:34:56.789Z.
+std::string format_time(int64_t ms_since_epoch);
+
+}  // namespace efeplan::server

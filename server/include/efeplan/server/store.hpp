@@ -1,0 +1,174 @@
+// The run store: one SQLite file holding every Monte Carlo run, its
+// normalised config (with the hash that identifies it), its progress, the
+// trajectories of each finished trial and the summary.
+//
+// Durability choices (documented in server/README.md):
+// - WAL journal: readers never block the writer and a crash (kill -9) never
+//   corrupts the file; readers see the last committed transaction.
+// - synchronous = NORMAL: with WAL a commit is durable against a crash of
+//   this process; only an OS crash or power loss can lose the last few
+//   commits (never corrupt). A run can be replayed from its stored config, so
+//   that trade buys an fsync per trial.
+// - Every write runs in BEGIN IMMEDIATE ... COMMIT: a trial row and the
+//   progress counter change together or not at all.
+// - busy_timeout so a second process (a test opening the file, the sqlite3
+//   shell) waits instead of failing at once.
+//
+// The class is thread-safe: one writer connection behind a mutex, and a pool
+// of reader connections handed to one caller at a time. Every statement is a
+// prepared statement with bound parameters; no SQL leaves this class.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace efeplan::server {
+
+namespace detail {
+class Connection;  // a SQLite connection with its prepared statements
+}  // namespace detail
+
+// A database error; busy() is true when the lock could not be taken within
+// the busy timeout (the server answers 503 then).
+class StoreError : public std::runtime_error {
+ public:
+  StoreError(const std::string& what, int sqlite_code)
+      : std::runtime_error(what), code_(sqlite_code) {}
+  [[nodiscard]] int sqlite_code() const { return code_; }
+  [[nodiscard]] bool busy() const;
+
+ private:
+  int code_;
+};
+
+inline constexpr int kSchemaVersion = 1;
+
+// Run states as stored and sent (api.md: queued, running, done, failed,
+// cancelled).
+inline constexpr const char* kQueued = "queued";
+inline constexpr const char* kRunning = "running";
+inline constexpr const char* kDone = "done";
+inline constexpr const char* kFailed = "failed";
+inline constexpr const char* kCancelled = "cancelled";
+
+struct NewRun {
+  std::string id;
+  std::string name;
+  std::string config;       // normalised config, JSON text
+  std::string config_hash;  // hex SHA-256 of config
+  int total = 0;            // trials: agents x repetitions
+};
+
+struct RunRecord {
+  std::string id;
+  std::string name;
+  std::string status;
+  int completed = 0;
+  int total = 0;
+  std::string config;
+  std::string config_hash;
+  std::optional<std::string> summary;  // JSON text, when done
+  std::optional<std::string> reason;   // failure reason code (e.g. "interrupted")
+  std::optional<std::string> message;  // failure detail
+  int64_t created_ms = 0;
+  std::optional<int64_t> started_ms;
+  std::optional<int64_t> finished_ms;
+  int64_t updated_ms = 0;
+};
+
+struct TrialRecord {
+  int agent = 0;  // index into the run's agents
+  std::string agent_name;
+  int rep = 0;
+  bool ok = true;  // false: the trial stopped early (its message says why)
+  std::string message;
+  std::string data;  // JSON text of the trajectories
+};
+
+struct TrialFilter {
+  std::optional<std::string> agent_name;
+  std::optional<int> rep;
+  int limit = -1;  // -1: all
+  int offset = 0;
+};
+
+class Store {
+ public:
+  struct Options {
+    int busy_timeout_ms = 5000;
+  };
+
+  // Opens (creating the file and its folder) and migrates the schema.
+  // Throws StoreError; refuses a file whose user_version is newer than this
+  // build knows.
+  explicit Store(const std::filesystem::path& path);
+  Store(std::filesystem::path path, Options options);
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  [[nodiscard]] const std::filesystem::path& path() const { return path_; }
+
+  // --- runs ---
+  void create_run(const NewRun& run);
+  // queued -> running; false when the run is gone or not queued.
+  bool mark_running(const std::string& id);
+  // One transaction: the trial's row and completed += 1. False (nothing
+  // written) when the run is gone or no longer running.
+  bool record_trial(const std::string& id, const TrialRecord& trial);
+  // running -> done with the summary; false when the run is gone.
+  bool finish_run(const std::string& id, const std::string& summary);
+  // -> failed (or cancelled) with a reason; false when the run is gone.
+  bool fail_run(const std::string& id, const std::string& status, const std::string& reason,
+                const std::string& message);
+  // Removes the run and its trials; false when there was none.
+  bool delete_run(const std::string& id);
+  // Start-up recovery: every run left running -> failed / "interrupted".
+  // Returns how many.
+  int mark_interrupted(const std::string& message);
+
+  [[nodiscard]] std::optional<RunRecord> get_run(const std::string& id) const;
+  // Newest first. The records carry no config and summary (use get_run).
+  [[nodiscard]] std::vector<RunRecord> list_runs(int limit, int offset) const;
+  [[nodiscard]] int64_t count_runs() const;
+  // Queued runs, oldest first, with their config (for resuming after a restart).
+  [[nodiscard]] std::vector<RunRecord> queued_runs() const;
+  [[nodiscard]] std::map<std::string, int64_t> count_by_status() const;
+  [[nodiscard]] std::vector<TrialRecord> trials(const std::string& id,
+                                                const TrialFilter& filter) const;
+  [[nodiscard]] int64_t count_trials(const std::string& id) const;
+
+  // --- health ---
+  // true when a reader can run a query.
+  [[nodiscard]] bool ping() const;
+  // "ok" or the problems PRAGMA integrity_check reports.
+  [[nodiscard]] std::string integrity_check() const;
+  [[nodiscard]] int schema_version() const;
+  [[nodiscard]] std::string journal_mode() const;
+
+  static int64_t now_ms();
+
+ private:
+  class Reader;  // RAII lease of a reader connection
+  using Connection = detail::Connection;
+
+  std::unique_ptr<Connection> open_connection(bool writer) const;
+  void migrate();
+  Reader reader() const;
+
+  std::filesystem::path path_;
+  Options options_;
+  mutable std::mutex write_mutex_;
+  std::unique_ptr<Connection> writer_;
+  mutable std::mutex pool_mutex_;
+  mutable std::vector<std::unique_ptr<Connection>> readers_;
+};
+
+}  // namespace efeplan::server

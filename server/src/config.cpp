@@ -1,0 +1,243 @@
+// Flag and environment parsing (see config.hpp).
+#include "efeplan/server/config.hpp"
+
+#include <charconv>
+#include <filesystem>
+#include <limits>
+#include <sstream>
+#include <system_error>
+
+#ifndef EFEPLAN_SOURCE_WEB_ROOT
+#define EFEPLAN_SOURCE_WEB_ROOT "web"
+#endif
+#ifndef EFEPLAN_INSTALL_WEB_ROOT_REL
+#define EFEPLAN_INSTALL_WEB_ROOT_REL "share/efeplan/web"
+#endif
+
+namespace efeplan::server {
+
+namespace {
+
+enum class Kind { kString, kInt, kSize, kFlag };
+
+struct Option {
+  const char* flag;  // without the leading dashes
+  const char* env;   // nullptr: no environment fallback
+  Kind kind;
+  long long min, max;
+  const char* help;
+  std::function<void(Config&, const std::string&, long long)> set;
+};
+
+const std::vector<Option>& options() {
+  static const std::vector<Option> opts = {
+      {"host", "EFEPLAN_HOST", Kind::kString, 0, 0, "address to listen on (default 127.0.0.1)",
+       [](Config& c, const std::string& v, long long) { c.host = v; }},
+      {"port", "EFEPLAN_PORT", Kind::kInt, 0, 65535,
+       "port (default 8080; 0 picks a free one and prints it)",
+       [](Config& c, const std::string&, long long v) { c.port = static_cast<int>(v); }},
+      {"db", "EFEPLAN_DB", Kind::kString, 0, 0,
+       "SQLite file for runs (default ./data/efeplan.db; its folder is created)",
+       [](Config& c, const std::string& v, long long) { c.db = v; }},
+      {"web-root", "EFEPLAN_WEB_ROOT", Kind::kString, 0, 0,
+       "folder of the dashboard's files (default: share/efeplan/web of the install, else "
+       "the source tree's web/)",
+       [](Config& c, const std::string& v, long long) { c.web_root = v; }},
+      {"api-key", "EFEPLAN_API_KEY", Kind::kString, 0, 0,
+       "when set, /v1/ requests need 'Authorization: Bearer <key>'",
+       [](Config& c, const std::string& v, long long) { c.api_key = v; }},
+      {"threads", "EFEPLAN_THREADS", Kind::kInt, 1, 1024,
+       "HTTP threads, each serving one connection at a time (default 16)",
+       [](Config& c, const std::string&, long long v) { c.threads = static_cast<int>(v); }},
+      {"workers", "EFEPLAN_WORKERS", Kind::kInt, 1, 64, "runs executed at once (default 1)",
+       [](Config& c, const std::string&, long long v) { c.workers = static_cast<int>(v); }},
+      {"run-threads", "EFEPLAN_RUN_THREADS", Kind::kInt, 1, 64,
+       "threads per run for its trials (default 1)",
+       [](Config& c, const std::string&, long long v) { c.run_threads = static_cast<int>(v); }},
+      {"queue-size", "EFEPLAN_QUEUE_SIZE", Kind::kSize, 1, 100000,
+       "runs that may wait for a worker; beyond it POST /v1/runs answers 503 (default 16)",
+       [](Config& c, const std::string&, long long v) {
+         c.queue_size = static_cast<std::size_t>(v);
+       }},
+      {"max-horizon", "EFEPLAN_MAX_HORIZON", Kind::kInt, 1, 10000, "default 50",
+       [](Config& c, const std::string&, long long v) { c.max_horizon = static_cast<int>(v); }},
+      {"max-repetitions", "EFEPLAN_MAX_REPETITIONS", Kind::kInt, 1, 1000000, "default 1000",
+       [](Config& c, const std::string&, long long v) { c.max_repetitions = static_cast<int>(v); }},
+      {"max-grid", "EFEPLAN_MAX_GRID", Kind::kInt, 1, 10000,
+       "landscape points per axis (default 250)",
+       [](Config& c, const std::string&, long long v) { c.max_grid = static_cast<int>(v); }},
+      {"max-steps", "EFEPLAN_MAX_STEPS", Kind::kInt, 1, 1000000,
+       "steps of a run or a filter request (default 500)",
+       [](Config& c, const std::string&, long long v) { c.max_steps = static_cast<int>(v); }},
+      {"max-body", "EFEPLAN_MAX_BODY", Kind::kSize, 1, 1LL << 30,
+       "request body limit in bytes, larger bodies get 413 (default 1048576)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_body = static_cast<std::size_t>(v);
+       }},
+      {"keep-alive-max", "EFEPLAN_KEEP_ALIVE_MAX", Kind::kInt, 1, 1000000,
+       "requests served on one connection before it is closed (default 100)",
+       [](Config& c, const std::string&, long long v) { c.keep_alive_max = static_cast<int>(v); }},
+      {"shutdown-timeout-ms", "EFEPLAN_SHUTDOWN_TIMEOUT_MS", Kind::kInt, 0, 600000,
+       "how long SIGINT/SIGTERM waits for running work to stop (default 5000)",
+       [](Config& c, const std::string&, long long v) {
+         c.shutdown_timeout_ms = static_cast<int>(v);
+       }},
+      {"no-access-log", "EFEPLAN_NO_ACCESS_LOG", Kind::kFlag, 0, 0,
+       "do not write one line per request to stderr",
+       [](Config& c, const std::string&, long long) { c.access_log = false; }},
+  };
+  return opts;
+}
+
+bool parse_number(const std::string& s, long long& out) {
+  if (s.empty()) return false;
+  const char* end = s.data() + s.size();
+  auto [p, ec] = std::from_chars(s.data(), end, out);
+  return ec == std::errc() && p == end;
+}
+
+// Applies one value; an error message or "".
+std::string apply(const Option& o, const std::string& value, const std::string& source, Config& c) {
+  long long n = 0;
+  if (o.kind == Kind::kInt || o.kind == Kind::kSize) {
+    if (!parse_number(value, n) || n < o.min || n > o.max) {
+      return source + ": expected an integer in [" + std::to_string(o.min) + ", " +
+             std::to_string(o.max) + "], got '" + value + "'";
+    }
+  } else if (o.kind == Kind::kFlag) {
+    if (!(value.empty() || value == "1" || value == "true" || value == "yes")) {
+      if (value == "0" || value == "false" || value == "no") return "";
+      return source + ": expected 1/0, true/false or yes/no, got '" + value + "'";
+    }
+  }
+  o.set(c, value, n);
+  return "";
+}
+
+}  // namespace
+
+std::string usage() {
+  std::ostringstream out;
+  out << "usage: efeplan-server [options]\n\n"
+         "Serves the efeplan v1 HTTP API and the dashboard; runs are stored in SQLite.\n"
+         "Each option can also be set by the environment variable shown; a flag wins.\n\n";
+  for (const Option& o : options()) {
+    std::string left = std::string("  --") + o.flag;
+    if (o.kind != Kind::kFlag) left += o.kind == Kind::kString ? "=TEXT" : "=N";
+    out << left;
+    const std::size_t pad = left.size() < 30 ? 30 - left.size() : 1;
+    out << std::string(pad, ' ') << o.help;
+    if (o.env != nullptr) out << " [" << o.env << "]";
+    out << "\n";
+  }
+  out << "  --help" << std::string(24, ' ') << "this text\n";
+  out << "  --version" << std::string(21, ' ') << "the version\n";
+  out << "\nSIGINT/SIGTERM stop the server: running runs are marked failed (interrupted),\n"
+         "queued runs stay queued and resume at the next start.\n";
+  return out.str();
+}
+
+ParseResult parse_config(const std::vector<std::string>& args,
+                         const std::function<std::optional<std::string>(const char*)>& env) {
+  ParseResult result;
+  Config c;
+  // Environment first, flags override.
+  for (const Option& o : options()) {
+    if (o.env == nullptr) continue;
+    if (auto v = env(o.env)) {
+      if (auto err = apply(o, *v, o.env, c); !err.empty()) {
+        result.exit_code = 2;
+        result.output = "efeplan-server: " + err + "\n";
+        return result;
+      }
+    }
+  }
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--help" || a == "-h") {
+      result.output = usage();
+      return result;
+    }
+    if (a == "--version") {
+      result.show_version = true;
+      return result;
+    }
+    if (a.rfind("--", 0) != 0) {
+      result.exit_code = 2;
+      result.output = "efeplan-server: unexpected argument '" + a + "' (see --help)\n";
+      return result;
+    }
+    std::string name = a.substr(2);
+    std::optional<std::string> value;
+    if (auto eq = name.find('='); eq != std::string::npos) {
+      value = name.substr(eq + 1);
+      name.resize(eq);
+    }
+    const Option* opt = nullptr;
+    for (const Option& o : options()) {
+      if (name == o.flag) opt = &o;
+    }
+    if (opt == nullptr) {
+      result.exit_code = 2;
+      result.output = "efeplan-server: unknown option --" + name + " (see --help)\n";
+      return result;
+    }
+    if (!value && opt->kind != Kind::kFlag) {
+      if (i + 1 >= args.size()) {
+        result.exit_code = 2;
+        result.output = "efeplan-server: --" + name + " needs a value\n";
+        return result;
+      }
+      value = args[++i];
+    }
+    if (auto err = apply(*opt, value.value_or(""), "--" + name, c); !err.empty()) {
+      result.exit_code = 2;
+      result.output = "efeplan-server: " + err + "\n";
+      return result;
+    }
+  }
+  if (c.web_root.empty()) c.web_root = default_web_root();
+  if (c.db.empty()) {
+    result.exit_code = 2;
+    result.output = "efeplan-server: --db must not be empty\n";
+    return result;
+  }
+  result.config = c;
+  return result;
+}
+
+std::string describe(const Config& c) {
+  std::ostringstream out;
+  out << "  host            " << c.host << "\n"
+      << "  port            " << c.port << (c.port == 0 ? " (any free port)" : "") << "\n"
+      << "  db              " << c.db << "\n"
+      << "  web-root        " << c.web_root << "\n"
+      << "  api-key         " << (c.api_key.empty() ? "not set (no authentication)" : "set") << "\n"
+      << "  threads         " << c.threads << "\n"
+      << "  workers         " << c.workers << "\n"
+      << "  run-threads     " << c.run_threads << "\n"
+      << "  queue-size      " << c.queue_size << "\n"
+      << "  max-horizon     " << c.max_horizon << "\n"
+      << "  max-repetitions " << c.max_repetitions << "\n"
+      << "  max-grid        " << c.max_grid << "\n"
+      << "  max-steps       " << c.max_steps << "\n"
+      << "  max-body        " << c.max_body << "\n"
+      << "  keep-alive-max  " << c.keep_alive_max << "\n"
+      << "  shutdown-timeout-ms " << c.shutdown_timeout_ms << "\n"
+      << "  access-log      " << (c.access_log ? "on" : "off") << "\n";
+  return out.str();
+}
+
+std::string default_web_root() {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    // <prefix>/bin/efeplan-server -> <prefix>/share/efeplan/web
+    const fs::path installed = exe.parent_path().parent_path() / EFEPLAN_INSTALL_WEB_ROOT_REL;
+    if (fs::is_directory(installed, ec)) return installed.string();
+  }
+  return EFEPLAN_SOURCE_WEB_ROOT;
+}
+
+}  // namespace efeplan::server

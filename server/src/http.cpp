@@ -1,0 +1,149 @@
+// Request context, error mapping and helpers (see http.hpp).
+#include "efeplan/server/http.hpp"
+
+#include <atomic>
+#include <cstdio>
+#include <mutex>
+#include <random>
+
+#include <sys/socket.h>
+
+#include "efeplan/server/runs.hpp"
+#include "efeplan/server/store.hpp"
+
+namespace efeplan::server {
+
+bool HttpServer::set_backlog(int backlog) {
+  // listen() on a listening socket only updates its backlog (Linux).
+  const socket_t fd = svr_sock_.load();
+  return fd != INVALID_SOCKET && ::listen(fd, backlog) == 0;
+}
+
+RequestContext& current_request() {
+  thread_local RequestContext ctx;
+  return ctx;
+}
+
+std::string make_request_id(std::string_view client) {
+  if (!client.empty() && client.size() <= 64) {
+    bool plain = true;
+    for (char c : client) {
+      const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                      c == '.' || c == '_' || c == '-';
+      plain = plain && ok;
+    }
+    if (plain) return std::string(client);
+  }
+  // A random per-process prefix and a counter: unique within and across runs.
+  static const uint32_t prefix = [] {
+    std::random_device rd;
+    return static_cast<uint32_t>(rd());
+  }();
+  static std::atomic<uint64_t> counter{0};
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%08x-%08llx", prefix,
+                static_cast<unsigned long long>(counter.fetch_add(1)) + 1ULL);
+  return buf;
+}
+
+void send_json(httplib::Response& res, int status, const api::json& body) {
+  res.status = status;
+  res.set_content(api::dump(body), "application/json");
+}
+
+namespace {
+
+void send_error(httplib::Response& res, const api::ApiError& e) {
+  res.status = e.status();
+  res.set_content(api::dump(e.to_json()), "application/json");
+}
+
+void send_internal(httplib::Response& res, const std::string& request_id) {
+  api::json err = api::json::object();
+  err["code"] = "internal_error";
+  err["message"] = "internal server error; the log has the detail under request id " + request_id;
+  err["request_id"] = request_id;
+  api::json body = api::json::object();
+  body["error"] = std::move(err);
+  res.status = 500;
+  res.set_content(api::dump(body), "application/json");
+}
+
+}  // namespace
+
+void map_exception(const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {
+  RequestContext& ctx = current_request();
+  const std::string id = ctx.active ? ctx.id : make_request_id("");
+  // Whatever the handler had started to write is dropped.
+  res.body.clear();
+  res.headers.erase("Content-Type");
+  res.headers.erase("Content-Length");
+  res.headers.erase("Server-Timing");
+  try {
+    std::rethrow_exception(std::move(ep));
+  } catch (const SaturatedError& e) {
+    res.set_header("Retry-After", std::to_string(e.retry_after_s()));
+    send_error(res, e);
+  } catch (const api::ApiError& e) {
+    if (e.status() == 401 && !res.has_header("WWW-Authenticate")) {
+      res.set_header("WWW-Authenticate", "Bearer realm=\"efeplan\"");
+    }
+    send_error(res, e);
+  } catch (const StoreError& e) {
+    if (e.busy()) {
+      res.set_header("Retry-After", "1");
+      send_error(res, api::ApiError(503, "database_busy", "the database is busy; retry later"));
+    } else {
+      log_error("request " + id + " " + req.method + " " + printable(req.path) +
+                ": database error: " + e.what());
+      send_internal(res, id);
+    }
+  } catch (const std::exception& e) {
+    log_error("request " + id + " " + req.method + " " + printable(req.path) +
+              ": unhandled exception: " + e.what());
+    send_internal(res, id);
+  } catch (...) {
+    log_error("request " + id + " " + req.method + " " + printable(req.path) +
+              ": unhandled non-standard exception");
+    send_internal(res, id);
+  }
+}
+
+bool authorized(const httplib::Request& req, const std::string& api_key) {
+  if (api_key.empty()) return true;
+  const std::string expected = "Bearer " + api_key;
+  const std::string given = req.get_header_value("Authorization");
+  // Constant time in the key's length: no early exit on the first mismatch.
+  unsigned diff = given.size() == expected.size() ? 0U : 1U;
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    const char g = i < given.size() ? given[i] : '\0';
+    diff |= static_cast<unsigned>(static_cast<unsigned char>(g) ^
+                                  static_cast<unsigned char>(expected[i]));
+  }
+  return diff == 0;
+}
+
+std::string printable(std::string_view s) {
+  std::string out;
+  out.reserve(s.size());
+  for (char c : s) {
+    const auto u = static_cast<unsigned char>(c);
+    if (u < 0x20 || u == 0x7f || c == '"' || c == '\\') {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\x%02x", u);
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+void log_error(const std::string& text) {
+  static std::mutex m;
+  std::lock_guard lock(m);
+  std::fprintf(stderr, "error %s\n", text.c_str());
+  std::fflush(stderr);
+}
+
+}  // namespace efeplan::server

@@ -1,0 +1,603 @@
+// The SQLite run store (see store.hpp for the durability choices).
+#include "efeplan/server/store.hpp"
+
+#include <sqlite3.h>
+
+#include <chrono>
+#include <string_view>
+#include <unordered_map>
+#include <utility>
+
+namespace efeplan::server {
+
+bool StoreError::busy() const {
+  const int primary = code_ & 0xff;
+  return primary == SQLITE_BUSY || primary == SQLITE_LOCKED;
+}
+
+namespace {
+
+// Schema migrations, applied in order inside one transaction each; entry i
+// takes user_version i to i + 1. Never edit an entry once released: add one.
+struct Migration {
+  const char* const* statements;
+  std::size_t count;
+};
+
+constexpr const char* kMigration1[] = {
+    // One row per run. seq orders runs (newest first) and is never reused;
+    // id is the public identifier. Times are milliseconds since the epoch.
+    "CREATE TABLE runs ("
+    "  seq INTEGER PRIMARY KEY AUTOINCREMENT,"
+    "  id TEXT NOT NULL UNIQUE,"
+    "  name TEXT NOT NULL,"
+    "  status TEXT NOT NULL CHECK (status IN "
+    "    ('queued', 'running', 'done', 'failed', 'cancelled')),"
+    "  config TEXT NOT NULL,"
+    "  config_hash TEXT NOT NULL,"
+    "  total INTEGER NOT NULL CHECK (total >= 0),"
+    "  completed INTEGER NOT NULL DEFAULT 0 CHECK (completed >= 0),"
+    "  summary TEXT,"
+    "  reason TEXT,"
+    "  message TEXT,"
+    "  created_at INTEGER NOT NULL,"
+    "  started_at INTEGER,"
+    "  finished_at INTEGER,"
+    "  updated_at INTEGER NOT NULL)",
+    "CREATE INDEX runs_by_status ON runs (status)",
+    "CREATE INDEX runs_by_config_hash ON runs (config_hash)",
+    // One row per finished trial (agent x repetition), written together with
+    // the run's progress counter.
+    "CREATE TABLE trials ("
+    "  run_seq INTEGER NOT NULL REFERENCES runs (seq) ON DELETE CASCADE,"
+    "  agent INTEGER NOT NULL CHECK (agent >= 0),"
+    "  agent_name TEXT NOT NULL,"
+    "  rep INTEGER NOT NULL CHECK (rep >= 0),"
+    "  ok INTEGER NOT NULL,"
+    "  message TEXT NOT NULL,"
+    "  data TEXT NOT NULL,"
+    "  created_at INTEGER NOT NULL,"
+    "  PRIMARY KEY (run_seq, agent, rep))",
+};
+
+constexpr Migration kMigrations[] = {
+    {kMigration1, std::size(kMigration1)},
+};
+static_assert(std::size(kMigrations) == kSchemaVersion);
+
+[[noreturn]] void fail(sqlite3* db, int rc, std::string_view what) {
+  std::string msg(what);
+  msg += ": ";
+  msg += db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+  throw StoreError(msg, db != nullptr ? sqlite3_extended_errcode(db) : rc);
+}
+
+}  // namespace
+
+namespace detail {
+
+// A connection with its cache of prepared statements.
+class Connection {
+ public:
+  explicit Connection(sqlite3* db) : db_(db) {}
+  ~Connection() {
+    for (auto& [sql, stmt] : cache_) sqlite3_finalize(stmt);
+    sqlite3_close_v2(db_);
+  }
+  Connection(const Connection&) = delete;
+  Connection& operator=(const Connection&) = delete;
+
+  [[nodiscard]] sqlite3* db() const { return db_; }
+
+  // A prepared statement, reset and unbound on destruction so the cached
+  // statement is ready for the next use.
+  class Stmt {
+   public:
+    Stmt(sqlite3* db, sqlite3_stmt* s) : db_(db), s_(s) {}
+    ~Stmt() {
+      sqlite3_reset(s_);
+      sqlite3_clear_bindings(s_);
+    }
+    Stmt(const Stmt&) = delete;
+    Stmt& operator=(const Stmt&) = delete;
+
+    Stmt& bind(int i, std::string_view v) {
+      check(sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
+      return *this;
+    }
+    Stmt& bind(int i, int64_t v) {
+      check(sqlite3_bind_int64(s_, i, v));
+      return *this;
+    }
+    Stmt& bind(int i, int v) { return bind(i, static_cast<int64_t>(v)); }
+    Stmt& bind_null(int i) {
+      check(sqlite3_bind_null(s_, i));
+      return *this;
+    }
+    // true while there is a row.
+    bool step() {
+      const int rc = sqlite3_step(s_);
+      if (rc == SQLITE_ROW) return true;
+      if (rc == SQLITE_DONE) return false;
+      fail(db_, rc, "sqlite3_step");
+    }
+    void run() {
+      while (step()) {
+      }
+    }
+    [[nodiscard]] int64_t i64(int col) const { return sqlite3_column_int64(s_, col); }
+    [[nodiscard]] int i32(int col) const { return sqlite3_column_int(s_, col); }
+    [[nodiscard]] bool is_null(int col) const {
+      return sqlite3_column_type(s_, col) == SQLITE_NULL;
+    }
+    [[nodiscard]] std::string text(int col) const {
+      const auto* p = sqlite3_column_text(s_, col);
+      const int n = sqlite3_column_bytes(s_, col);
+      return p != nullptr ? std::string(reinterpret_cast<const char*>(p), static_cast<size_t>(n))
+                          : std::string();
+    }
+    [[nodiscard]] std::optional<std::string> opt_text(int col) const {
+      if (is_null(col)) return std::nullopt;
+      return text(col);
+    }
+    [[nodiscard]] std::optional<int64_t> opt_i64(int col) const {
+      if (is_null(col)) return std::nullopt;
+      return i64(col);
+    }
+
+   private:
+    void check(int rc) const {
+      if (rc != SQLITE_OK) fail(db_, rc, "sqlite3_bind");
+    }
+    sqlite3* db_;
+    sqlite3_stmt* s_;
+  };
+
+  Stmt prepare(const char* sql) {
+    auto it = cache_.find(sql);
+    if (it == cache_.end()) {
+      sqlite3_stmt* s = nullptr;
+      const int rc = sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &s, nullptr);
+      if (rc != SQLITE_OK) fail(db_, rc, "sqlite3_prepare");
+      it = cache_.emplace(sql, s).first;
+    }
+    return {db_, it->second};
+  }
+
+  // A statement without parameters, run to completion.
+  void exec(const char* sql) { prepare(sql).run(); }
+
+  [[nodiscard]] int changes() const { return sqlite3_changes(db_); }
+
+ private:
+  sqlite3* db_;
+  // Keyed by the SQL text's address: every statement is a string literal.
+  std::unordered_map<const char*, sqlite3_stmt*> cache_;
+};
+
+}  // namespace detail
+
+using detail::Connection;
+using Stmt = Connection::Stmt;
+
+namespace {
+
+// BEGIN IMMEDIATE ... COMMIT, rolled back unless committed.
+class Transaction {
+ public:
+  explicit Transaction(Connection& c) : c_(c) { c_.exec("BEGIN IMMEDIATE"); }
+  ~Transaction() {
+    if (!done_) {
+      try {
+        c_.exec("ROLLBACK");
+      } catch (const StoreError&) {  // nothing more can be done; SQLite rolls back on close
+      }
+    }
+  }
+  Transaction(const Transaction&) = delete;
+  Transaction& operator=(const Transaction&) = delete;
+  void commit() {
+    c_.exec("COMMIT");
+    done_ = true;
+  }
+
+ private:
+  Connection& c_;
+  bool done_ = false;
+};
+
+}  // namespace
+
+class Store::Reader {
+ public:
+  Reader(const Store& store, std::unique_ptr<Connection> c) : store_(store), c_(std::move(c)) {}
+  ~Reader() {
+    if (c_) {
+      std::lock_guard lock(store_.pool_mutex_);
+      store_.readers_.push_back(std::move(c_));
+    }
+  }
+  Reader(Reader&&) = default;
+  Reader(const Reader&) = delete;
+  Reader& operator=(const Reader&) = delete;
+  Reader& operator=(Reader&&) = delete;
+  Connection* operator->() const { return c_.get(); }
+
+ private:
+  const Store& store_;
+  std::unique_ptr<Connection> c_;
+};
+
+Store::Store(const std::filesystem::path& path) : Store(path, Options{}) {}
+
+Store::Store(std::filesystem::path path, Options options)
+    : path_(std::move(path)), options_(options) {
+  if (path_.has_parent_path()) {
+    std::error_code ec;
+    std::filesystem::create_directories(path_.parent_path(), ec);
+    if (ec) {
+      throw StoreError(
+          "cannot create the database folder " + path_.parent_path().string() + ": " + ec.message(),
+          SQLITE_CANTOPEN);
+    }
+  }
+  writer_ = open_connection(true);
+  migrate();
+}
+
+Store::~Store() {
+  std::lock_guard lock(write_mutex_);
+  std::lock_guard pool(pool_mutex_);
+  readers_.clear();
+  if (writer_) {
+    // Fold the WAL back into the database so a clean stop leaves one file.
+    try {
+      writer_->exec("PRAGMA wal_checkpoint(TRUNCATE)");
+    } catch (const StoreError&) {  // another process holds a read lock; SQLite copes
+    }
+    writer_.reset();
+  }
+}
+
+std::unique_ptr<Store::Connection> Store::open_connection(bool writer) const {
+  sqlite3* db = nullptr;
+  const int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX | (writer ? SQLITE_OPEN_CREATE : 0);
+  const int rc = sqlite3_open_v2(path_.c_str(), &db, flags, nullptr);
+  if (rc != SQLITE_OK) {
+    std::string msg = "cannot open " + path_.string() + ": " +
+                      (db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
+    sqlite3_close_v2(db);
+    throw StoreError(msg, rc);
+  }
+  auto c = std::make_unique<Connection>(db);
+  sqlite3_busy_timeout(db, options_.busy_timeout_ms);
+  sqlite3_extended_result_codes(db, 1);
+  c->exec("PRAGMA foreign_keys = ON");
+  if (writer) {
+    {
+      auto s = c->prepare("PRAGMA journal_mode = WAL");
+      if (!s.step() || s.text(0) != "wal") {
+        throw StoreError("cannot switch " + path_.string() + " to WAL", SQLITE_ERROR);
+      }
+    }
+  }
+  c->exec("PRAGMA synchronous = NORMAL");
+  return c;
+}
+
+void Store::migrate() {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  int version = 0;
+  {
+    auto s = writer_->prepare("PRAGMA user_version");
+    if (s.step()) version = s.i32(0);
+  }
+  if (version > kSchemaVersion) {
+    throw StoreError(path_.string() + " has schema version " + std::to_string(version) +
+                         "; this build knows up to " + std::to_string(kSchemaVersion),
+                     SQLITE_ERROR);
+  }
+  for (int v = version; v < kSchemaVersion; ++v) {
+    const Migration& m = kMigrations[v];
+    for (std::size_t i = 0; i < m.count; ++i) writer_->exec(m.statements[i]);
+  }
+  if (version != kSchemaVersion) {
+    // PRAGMA takes no bound parameters; the value is this build's constant.
+    static_assert(kSchemaVersion == 1, "extend the user_version statements below");
+    writer_->exec("PRAGMA user_version = 1");
+  }
+  txn.commit();
+}
+
+Store::Reader Store::reader() const {
+  std::unique_ptr<Connection> c;
+  {
+    std::lock_guard lock(pool_mutex_);
+    if (!readers_.empty()) {
+      c = std::move(readers_.back());
+      readers_.pop_back();
+    }
+  }
+  if (!c) c = open_connection(false);
+  return {*this, std::move(c)};
+}
+
+int64_t Store::now_ms() {
+  using namespace std::chrono;
+  return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
+}
+
+void Store::create_run(const NewRun& run) {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  const int64_t now = now_ms();
+  writer_
+      ->prepare(
+          "INSERT INTO runs (id, name, status, config, config_hash, total, completed, "
+          "created_at, updated_at) VALUES (?1, ?2, 'queued', ?3, ?4, ?5, 0, ?6, ?6)")
+      .bind(1, run.id)
+      .bind(2, run.name)
+      .bind(3, run.config)
+      .bind(4, run.config_hash)
+      .bind(5, run.total)
+      .bind(6, now)
+      .run();
+  txn.commit();
+}
+
+bool Store::mark_running(const std::string& id) {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  const int64_t now = now_ms();
+  writer_
+      ->prepare(
+          "UPDATE runs SET status = 'running', started_at = ?2, updated_at = ?2 "
+          "WHERE id = ?1 AND status = 'queued'")
+      .bind(1, id)
+      .bind(2, now)
+      .run();
+  const bool changed = writer_->changes() > 0;
+  txn.commit();
+  return changed;
+}
+
+bool Store::record_trial(const std::string& id, const TrialRecord& trial) {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  const int64_t now = now_ms();
+  writer_
+      ->prepare(
+          "UPDATE runs SET completed = completed + 1, updated_at = ?2 "
+          "WHERE id = ?1 AND status = 'running'")
+      .bind(1, id)
+      .bind(2, now)
+      .run();
+  if (writer_->changes() == 0) return false;  // rolled back by txn
+  writer_
+      ->prepare(
+          "INSERT INTO trials (run_seq, agent, agent_name, rep, ok, message, data, created_at) "
+          "SELECT seq, ?2, ?3, ?4, ?5, ?6, ?7, ?8 FROM runs WHERE id = ?1")
+      .bind(1, id)
+      .bind(2, trial.agent)
+      .bind(3, trial.agent_name)
+      .bind(4, trial.rep)
+      .bind(5, trial.ok ? 1 : 0)
+      .bind(6, trial.message)
+      .bind(7, trial.data)
+      .bind(8, now)
+      .run();
+  if (writer_->changes() != 1) return false;
+  txn.commit();
+  return true;
+}
+
+bool Store::finish_run(const std::string& id, const std::string& summary) {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  const int64_t now = now_ms();
+  writer_
+      ->prepare(
+          "UPDATE runs SET status = 'done', summary = ?2, finished_at = ?3, updated_at = ?3 "
+          "WHERE id = ?1 AND status = 'running'")
+      .bind(1, id)
+      .bind(2, summary)
+      .bind(3, now)
+      .run();
+  const bool changed = writer_->changes() > 0;
+  txn.commit();
+  return changed;
+}
+
+bool Store::fail_run(const std::string& id, const std::string& status, const std::string& reason,
+                     const std::string& message) {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  const int64_t now = now_ms();
+  writer_
+      ->prepare(
+          "UPDATE runs SET status = ?2, reason = ?3, message = ?4, finished_at = ?5, "
+          "updated_at = ?5 WHERE id = ?1 AND status IN ('queued', 'running')")
+      .bind(1, id)
+      .bind(2, status)
+      .bind(3, reason)
+      .bind(4, message)
+      .bind(5, now)
+      .run();
+  const bool changed = writer_->changes() > 0;
+  txn.commit();
+  return changed;
+}
+
+bool Store::delete_run(const std::string& id) {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  writer_->prepare("DELETE FROM runs WHERE id = ?1").bind(1, id).run();
+  const bool changed = writer_->changes() > 0;
+  txn.commit();
+  return changed;
+}
+
+int Store::mark_interrupted(const std::string& message) {
+  std::lock_guard lock(write_mutex_);
+  Transaction txn(*writer_);
+  const int64_t now = now_ms();
+  writer_
+      ->prepare(
+          "UPDATE runs SET status = 'failed', reason = 'interrupted', message = ?1, "
+          "finished_at = ?2, updated_at = ?2 WHERE status = 'running'")
+      .bind(1, message)
+      .bind(2, now)
+      .run();
+  const int n = writer_->changes();
+  txn.commit();
+  return n;
+}
+
+namespace {
+
+RunRecord read_run(const Stmt& s) {
+  RunRecord r;
+  r.id = s.text(0);
+  r.name = s.text(1);
+  r.status = s.text(2);
+  r.completed = s.i32(3);
+  r.total = s.i32(4);
+  r.config = s.text(5);
+  r.config_hash = s.text(6);
+  r.summary = s.opt_text(7);
+  r.reason = s.opt_text(8);
+  r.message = s.opt_text(9);
+  r.created_ms = s.i64(10);
+  r.started_ms = s.opt_i64(11);
+  r.finished_ms = s.opt_i64(12);
+  r.updated_ms = s.i64(13);
+  return r;
+}
+
+}  // namespace
+
+std::optional<RunRecord> Store::get_run(const std::string& id) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT id, name, status, completed, total, config, config_hash, summary, reason, "
+      "message, created_at, started_at, finished_at, updated_at FROM runs WHERE id = ?1");
+  s.bind(1, id);
+  if (!s.step()) return std::nullopt;
+  return read_run(s);
+}
+
+std::vector<RunRecord> Store::list_runs(int limit, int offset) const {
+  auto c = reader();
+  // config and summary are left out of the listing ('' and NULL).
+  auto s = c->prepare(
+      "SELECT id, name, status, completed, total, '', config_hash, NULL, reason, message, "
+      "created_at, started_at, finished_at, updated_at FROM runs "
+      "ORDER BY seq DESC LIMIT ?1 OFFSET ?2");
+  s.bind(1, limit).bind(2, offset);
+  std::vector<RunRecord> out;
+  while (s.step()) out.push_back(read_run(s));
+  return out;
+}
+
+int64_t Store::count_runs() const {
+  auto c = reader();
+  auto s = c->prepare("SELECT COUNT(*) FROM runs");
+  return s.step() ? s.i64(0) : 0;
+}
+
+std::vector<RunRecord> Store::queued_runs() const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT id, name, status, completed, total, config, config_hash, summary, reason, "
+      "message, created_at, started_at, finished_at, updated_at FROM runs "
+      "WHERE status = 'queued' ORDER BY seq ASC");
+  std::vector<RunRecord> out;
+  while (s.step()) out.push_back(read_run(s));
+  return out;
+}
+
+std::map<std::string, int64_t> Store::count_by_status() const {
+  std::map<std::string, int64_t> out{
+      {kQueued, 0}, {kRunning, 0}, {kDone, 0}, {kFailed, 0}, {kCancelled, 0}};
+  auto c = reader();
+  auto s = c->prepare("SELECT status, COUNT(*) FROM runs GROUP BY status");
+  while (s.step()) out[s.text(0)] = s.i64(1);
+  return out;
+}
+
+std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter& filter) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT t.agent, t.agent_name, t.rep, t.ok, t.message, t.data "
+      "FROM trials t JOIN runs r ON r.seq = t.run_seq "
+      "WHERE r.id = ?1 AND (?2 IS NULL OR t.agent_name = ?2) AND (?3 IS NULL OR t.rep = ?3) "
+      "ORDER BY t.agent, t.rep LIMIT ?4 OFFSET ?5");
+  s.bind(1, id);
+  if (filter.agent_name) {
+    s.bind(2, *filter.agent_name);
+  } else {
+    s.bind_null(2);
+  }
+  if (filter.rep) {
+    s.bind(3, *filter.rep);
+  } else {
+    s.bind_null(3);
+  }
+  s.bind(4, filter.limit).bind(5, filter.offset);
+  std::vector<TrialRecord> out;
+  while (s.step()) {
+    TrialRecord t;
+    t.agent = s.i32(0);
+    t.agent_name = s.text(1);
+    t.rep = s.i32(2);
+    t.ok = s.i32(3) != 0;
+    t.message = s.text(4);
+    t.data = s.text(5);
+    out.push_back(std::move(t));
+  }
+  return out;
+}
+
+int64_t Store::count_trials(const std::string& id) const {
+  auto c = reader();
+  auto s =
+      c->prepare("SELECT COUNT(*) FROM trials t JOIN runs r ON r.seq = t.run_seq WHERE r.id = ?1");
+  s.bind(1, id);
+  return s.step() ? s.i64(0) : 0;
+}
+
+bool Store::ping() const {
+  try {
+    auto c = reader();
+    auto s = c->prepare("SELECT 1");
+    return s.step() && s.i32(0) == 1;
+  } catch (const StoreError&) {
+    return false;
+  }
+}
+
+std::string Store::integrity_check() const {
+  auto c = reader();
+  auto s = c->prepare("PRAGMA integrity_check");
+  std::string out;
+  while (s.step()) {
+    if (!out.empty()) out += "; ";
+    out += s.text(0);
+  }
+  return out;
+}
+
+int Store::schema_version() const {
+  auto c = reader();
+  auto s = c->prepare("PRAGMA user_version");
+  return s.step() ? s.i32(0) : 0;
+}
+
+std::string Store::journal_mode() const {
+  auto c = reader();
+  auto s = c->prepare("PRAGMA journal_mode");
+  return s.step() ? s.text(0) : std::string();
+}
+
+}  // namespace efeplan::server

@@ -1,0 +1,25 @@
+# Server tests (label "server"): unit tests of the store, queue, static files,
+# configuration and metrics, and integration tests that start the real
+# efeplan-server binary on an ephemeral loopback port.
+include(GoogleTest)
+
+add_executable(efeplan_server_unit_tests store_test.cpp queue_test.cpp core_test.cpp)
+target_link_libraries(efeplan_server_unit_tests
+  PRIVATE efeplan::server_core SQLite::SQLite3 GTest::gtest_main efeplan::warnings)
+gtest_discover_tests(efeplan_server_unit_tests PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
+
+if(TARGET efeplan-server)
+  add_executable(efeplan_server_integration_tests
+    harness.cpp
+    endpoints_test.cpp
+    runs_test.cpp
+    robustness_test.cpp)
+  target_link_libraries(efeplan_server_integration_tests
+    PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::HTTPLIB
+            GTest::gtest_main Threads::Threads efeplan::warnings)
+  target_compile_definitions(efeplan_server_integration_tests PRIVATE
+    EFEPLAN_SERVER_BINARY="$<TARGET_FILE:efeplan-server>")
+  add_dependencies(efeplan_server_integration_tests efeplan-server)
+  gtest_discover_tests(efeplan_server_integration_tests
+    PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
+endif()

@@ -1,0 +1,286 @@
+// Monte Carlo runs through the real server: queued -> running -> done with
+// progress, numbers equal to a direct run of the core, trajectories, a
+// restart, cancellation by DELETE, a full queue.
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+
+#include <chrono>
+
+#include "efeplan/simulation.hpp"
+#include "harness.hpp"
+
+namespace efeplan::test {
+namespace {
+
+using namespace std::chrono_literals;
+
+const api::Limits kLimits{};
+
+json run_request(int repetitions, int steps, const std::vector<std::string>& agents,
+                 uint64_t seed = 7) {
+  json j = json::object();
+  j["name"] = "test run";
+  j["preset"] = "kouw2024";
+  j["scenario"] = json::object();
+  j["scenario"]["steps"] = steps;
+  j["agents"] = agents;
+  j["repetitions"] = repetitions;
+  j["seed"] = seed;
+  return j;
+}
+
+std::string submit(const ServerProcess& s, const json& request) {
+  auto c = s.client();
+  auto r = c.Post("/v1/runs", api::dump(request), "application/json");
+  EXPECT_TRUE(r);
+  if (!r) return "";
+  EXPECT_EQ(r->status, 202) << r->body;
+  const json j = body_json(r);
+  EXPECT_EQ(j["status"], "queued");
+  EXPECT_EQ(r->get_header_value("Location"), "/v1/runs/" + j.value("id", std::string()));
+  return j.value("id", std::string());
+}
+
+json get_run(const ServerProcess& s, const std::string& id) {
+  auto c = s.client();
+  auto r = c.Get(("/v1/runs/" + id).c_str());
+  EXPECT_TRUE(r);
+  if (!r) return json();
+  EXPECT_EQ(r->status, 200) << r->body;
+  return body_json(r);
+}
+
+json get_json(const ServerProcess& s, const std::string& path) {
+  auto c = s.client();
+  auto r = c.Get(path.c_str());
+  EXPECT_TRUE(r);
+  if (!r) return json();
+  EXPECT_EQ(r->status, 200) << path << ": " << r->body;
+  return body_json(r);
+}
+
+// Polls until the run's status is one of `wanted` (bounded).
+json wait_for(const ServerProcess& s, const std::string& id, const std::vector<std::string>& wanted,
+              std::chrono::milliseconds limit = 120s) {
+  json last;
+  const bool ok = eventually(
+      [&] {
+        last = get_run(s, id);
+        const std::string status = last.value("status", std::string());
+        return std::find(wanted.begin(), wanted.end(), status) != wanted.end();
+      },
+      limit);
+  EXPECT_TRUE(ok) << "run " << id << " never reached the wanted status; last: " << last.dump();
+  return last;
+}
+
+class Runs : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    db_ = dir_.path() / "db" / "runs.db";
+    server_ = std::make_unique<ServerProcess>(
+        dir_.path(),
+        std::vector<std::string>{"--db", db_.string(), "--web-root", (dir_.path() / "web").string(),
+                                 "--workers", "1", "--queue-size", "2"});
+    server_->start();
+  }
+  void TearDown() override {
+    if (server_ && server_->running()) {
+      EXPECT_EQ(server_->stop(SIGTERM), 0);
+    }
+  }
+
+  TempDir dir_;
+  fs::path db_;
+  std::unique_ptr<ServerProcess> server_;
+};
+
+TEST_F(Runs, LifecycleNumbersTrajectoriesAndRestart) {
+  const json request = run_request(40, 30, {"EFE1", "EFE2"});
+  const std::string id = submit(*server_, request);
+  ASSERT_FALSE(id.empty());
+
+  // queued -> running (with progress) -> done, never backwards.
+  std::vector<std::string> seen;
+  int last_completed = 0;
+  bool saw_partial_progress = false;
+  json run;
+  ASSERT_TRUE(eventually(
+      [&] {
+        run = get_run(*server_, id);
+        const std::string status = run.value("status", std::string());
+        if (seen.empty() || seen.back() != status) seen.push_back(status);
+        const int completed = run["progress"]["completed"].get<int>();
+        EXPECT_GE(completed, last_completed);
+        last_completed = completed;
+        EXPECT_EQ(run["progress"]["total"], 80);
+        if (status == "running" && completed > 0 && completed < 80) saw_partial_progress = true;
+        return status == "done" || status == "failed";
+      },
+      120s));
+  ASSERT_EQ(run["status"], "done") << run.dump();
+  const std::vector<std::string> order = {"queued", "running", "done"};
+  std::size_t at = 0;
+  for (const auto& s : seen) {
+    while (at < order.size() && order[at] != s) ++at;
+    ASSERT_LT(at, order.size()) << "status went backwards or is unknown: " << s;
+  }
+  EXPECT_EQ(run["progress"]["completed"], 80);
+  EXPECT_NE(std::find(seen.begin(), seen.end(), "running"), seen.end());
+  EXPECT_TRUE(saw_partial_progress) << "progress was never seen between 0 and the total";
+  EXPECT_TRUE(run["error"].is_null());
+  EXPECT_TRUE(run["started_at"].is_string());
+  EXPECT_TRUE(run["finished_at"].is_string());
+
+  // The stored config and its hash are those of the api layer, and the
+  // numbers are those of a direct run of the core with the same seed.
+  const api::RunSpec spec = api::parse_run(request, kLimits);
+  EXPECT_EQ(run["config"], spec.config);
+  EXPECT_EQ(run["config_hash"], spec.config_hash);
+  const api::RunSpec replay = api::run_from_config(run["config"], kLimits);
+  EXPECT_EQ(replay.config_hash, spec.config_hash);
+
+  MonteCarloOptions mc;
+  mc.repetitions = spec.repetitions;
+  mc.seed = spec.seed;
+  mc.threads = 1;
+  MonteCarloResult direct;
+  ASSERT_TRUE(run_monte_carlo(spec.scenario, spec.agents, mc, direct).ok());
+  ASSERT_EQ(direct.summaries.size(), 2U);
+  for (const AgentSummary& s : direct.summaries) {
+    ASSERT_TRUE(run["summary"].contains(s.name)) << run["summary"].dump();
+    EXPECT_EQ(without_timing(run["summary"][s.name]), without_timing(api::summary_to_json(s)));
+    for (const char* field : {"final_distance_mean", "min_station_distance_mean",
+                              "estimation_error_mean", "lost_fraction", "plan_ms_median"}) {
+      EXPECT_TRUE(run["summary"][s.name][field].is_number()) << field;
+    }
+  }
+
+  // Trajectories, all and filtered.
+  const json all = get_json(*server_, "/v1/runs/" + id + "/trajectories");
+  ASSERT_EQ(all["trajectories"].size(), 80U);
+  for (const json& t : all["trajectories"]) {
+    EXPECT_EQ(t["true_states"].size(), 31U);
+    EXPECT_EQ(t["observations"].size(), 30U);
+    EXPECT_EQ(t["controls"].size(), 30U);
+    EXPECT_EQ(t["estimates"].size(), 31U);
+    EXPECT_EQ(t["planned"].size(), 30U);
+  }
+  const json one = get_json(*server_, "/v1/runs/" + id + "/trajectories?agent=EFE2&rep=3");
+  ASSERT_EQ(one["trajectories"].size(), 1U);
+  json entry = one["trajectories"][0];
+  EXPECT_EQ(entry["agent"], "EFE2");
+  EXPECT_EQ(entry["rep"], 3);
+  entry.erase("agent");
+  entry.erase("rep");
+  EXPECT_EQ(without_timing(entry), without_timing(api::trial_to_json(direct.trials[1][3])));
+  EXPECT_EQ(
+      get_json(*server_, "/v1/runs/" + id + "/trajectories?agent=EFE1")["trajectories"].size(),
+      40U);
+  EXPECT_EQ(get_json(*server_, "/v1/runs/" + id +
+                                   "/trajectories?agent=EFE1&limit=5&offset=38")["trajectories"]
+                .size(),
+            2U);
+  auto c = server_->client();
+  auto bad = c.Get(("/v1/runs/" + id + "/trajectories?rep=-1").c_str());
+  ASSERT_TRUE(bad);
+  EXPECT_EQ(bad->status, 422);
+
+  // The listing shows it, newest first.
+  const std::string second = submit(*server_, run_request(1, 3, {"EFE1"}, 9));
+  wait_for(*server_, second, {"done"});
+  const json list = get_json(*server_, "/v1/runs?limit=10");
+  ASSERT_GE(list["runs"].size(), 2U);
+  EXPECT_EQ(list["runs"][0]["id"], second);
+  EXPECT_EQ(list["runs"][1]["id"], id);
+  EXPECT_EQ(list["total"], 2);
+  const json page = get_json(*server_, "/v1/runs?limit=1&offset=1");
+  ASSERT_EQ(page["runs"].size(), 1U);
+  EXPECT_EQ(page["runs"][0]["id"], id);
+
+  // The summary and trajectories survive a restart, byte for byte.
+  const std::string summary_before = api::dump(run["summary"]);
+  const std::string trajectories_before = api::dump(all);
+  ASSERT_EQ(server_->stop(SIGTERM), 0);
+  server_->start();
+  const json after = get_run(*server_, id);
+  EXPECT_EQ(after["status"], "done");
+  EXPECT_EQ(api::dump(after["summary"]), summary_before);
+  EXPECT_EQ(api::dump(get_json(*server_, "/v1/runs/" + id + "/trajectories")), trajectories_before);
+}
+
+TEST_F(Runs, InvalidRunLeavesNothingBehind) {
+  auto c = server_->client();
+  json bad = run_request(2, 5, {"EFE1"});
+  bad["repetitions"] = 1001;  // over --max-repetitions
+  auto r = c.Post("/v1/runs", api::dump(bad), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422) << r->body;
+  bad = run_request(2, 5, {"NOPE"});
+  r = c.Post("/v1/runs", api::dump(bad), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422) << r->body;
+  EXPECT_EQ(get_json(*server_, "/v1/runs")["total"], 0);
+}
+
+TEST_F(Runs, DeleteCancelsARunningRunPromptly) {
+  const std::string id = submit(*server_, run_request(1000, 30, {"EFE1", "EFE2", "EFER"}));
+  ASSERT_TRUE(eventually([&] {
+    const json r = get_run(*server_, id);
+    return r["status"] == "running" && r["progress"]["completed"].get<int>() >= 1;
+  }));
+  auto c = server_->client();
+  const auto t0 = std::chrono::steady_clock::now();
+  auto r = c.Delete(("/v1/runs/" + id).c_str());
+  const auto elapsed = std::chrono::steady_clock::now() - t0;
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 204) << r->body;
+  EXPECT_TRUE(r->body.empty());
+  // Within 100 ms of the current planning step, plus the row removal.
+  EXPECT_LT(elapsed, 1500ms);
+  auto gone = c.Get(("/v1/runs/" + id).c_str());
+  ASSERT_TRUE(gone);
+  EXPECT_EQ(gone->status, 404);
+  gone = c.Get(("/v1/runs/" + id + "/trajectories").c_str());
+  ASSERT_TRUE(gone);
+  EXPECT_EQ(gone->status, 404);
+  r = c.Delete(("/v1/runs/" + id).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+  // The worker is free again: a new run completes.
+  const std::string next = submit(*server_, run_request(1, 3, {"EFE1"}));
+  EXPECT_EQ(wait_for(*server_, next, {"done", "failed"})["status"], "done");
+}
+
+TEST_F(Runs, FullQueueAnswers503AndDeleteRemovesAQueuedRun) {
+  // One worker, two waiting slots: the third waiting run is refused.
+  const std::string busy = submit(*server_, run_request(1000, 30, {"EFE1", "EFE2", "EFER"}));
+  ASSERT_EQ(wait_for(*server_, busy, {"running"})["status"], "running");
+  const std::string q1 = submit(*server_, run_request(1, 3, {"EFE1"}));
+  const std::string q2 = submit(*server_, run_request(1, 3, {"EFE2"}));
+  auto c = server_->client();
+  auto r = c.Post("/v1/runs", api::dump(run_request(1, 3, {"EFE1"})), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 503) << r->body;
+  EXPECT_FALSE(r->get_header_value("Retry-After").empty());
+  EXPECT_EQ(body_json(r)["error"]["code"], "queue_full");
+  EXPECT_EQ(get_json(*server_, "/v1/runs")["total"], 3);  // the refused run left nothing
+  auto metrics = c.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_NE(metrics->body.find("efeplan_run_queue_depth 2"), std::string::npos);
+  EXPECT_NE(metrics->body.find("efeplan_runs{status=\"queued\"} 2"), std::string::npos);
+
+  // A queued run is removed before it ever runs.
+  EXPECT_EQ(get_run(*server_, q1)["status"], "queued");
+  r = c.Delete(("/v1/runs/" + q1).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 204);
+  r = c.Delete(("/v1/runs/" + busy).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 204);
+  EXPECT_EQ(wait_for(*server_, q2, {"done", "failed"})["status"], "done");
+  EXPECT_EQ(get_json(*server_, "/v1/runs")["total"], 1);
+}
+
+}  // namespace
+}  // namespace efeplan::test
