@@ -160,12 +160,15 @@ json filter(const json& request, const Limits& limits) {
     FilterStep fs;
     const Status st = filter_step(model, belief, steps[i].u, steps[i].y, approx, ut, fs);
     if (!st.ok()) {
+      // Numbers that overflow in the correction come from the observation.
       // A predicted position at a station: blame the belief when it gets
       // there without any control (A m), else the control of the step.
       const StateVec drift = model.dynamics.A * belief.mean;
       const bool belief_there = i == 0 && at_station(model, drift);
-      detail::core_failure(st, belief_there ? "/belief/mean" : steps[i].path,
-                           "filter step " + std::to_string(i) + " failed");
+      const std::string& path = st.code == Code::kNonFinite && fs.predicted.mean.allFinite()
+                                    ? steps[i].obs_path
+                                    : (belief_there ? "/belief/mean" : steps[i].path);
+      detail::core_failure(st, path, "filter step " + std::to_string(i) + " failed");
     }
     json step = json::object();
     step["predicted"] = fs.predicted;

@@ -580,6 +580,8 @@ constexpr const char* kDocument = R"json(
           "initial_state": {"allOf": [{"$ref": "#/components/schemas/Vector"}], "description": "x_0 of the true system"},
           "initial_belief": {"$ref": "#/components/schemas/Gaussian"},
           "goal": {"$ref": "#/components/schemas/Goal"},
+          "goal_position": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2,
+                            "description": "Where final distances are measured from; default: the goal's state (goal as {state, cov}) or the position whose observation is the goal mean (range_bearing, beacons, position)"},
           "steps": {"type": "integer", "minimum": 1, "default": 30},
           "horizon": {"type": "integer", "minimum": 1},
           "control_bounds": {"$ref": "#/components/schemas/ControlBounds"},

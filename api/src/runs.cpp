@@ -37,6 +37,7 @@ json scenario_json(const Scenario& s) {
   j["initial_state"] = s.initial_state;
   j["initial_belief"] = s.initial_belief;
   j["goal"] = s.goal;
+  j["goal_position"] = json::array({s.goal_position.x(), s.goal_position.y()});
   j["steps"] = s.steps;
   j["horizon"] = s.plan.horizon;
   j["control_bounds"] = s.plan.bounds;
@@ -52,6 +53,33 @@ json agent_json(const Agent& a) {
   j["filter"] = detail::approximation_wire_name(a.filter);
   if (a.filter == Approximation::kUT) j["filter_ut"] = a.filter_ut;
   return j;
+}
+
+// Where final distances are measured from: the scenario's goal_position; else
+// the position of a goal given as {state, cov}; else the position whose
+// observation is the goal mean, for sensors that determine it.
+Vec2 goal_position(const Field& sc, const detail::GoalWire& goal, const Model& model) {
+  if (auto gp = sc.optional("goal_position")) {
+    const StateVec v = gp->vector<StateVec>(2, "2 (x1, x2)");
+    return v.head<2>();
+  }
+  if (goal.state) return goal.state->head<2>();
+  const Sensor& sensor = model.sensor;
+  const ObsVec& y = goal.goal.mean;
+  switch (sensor.kind()) {
+    case Sensor::Kind::kPosition:
+      return y.head<2>();
+    case Sensor::Kind::kRangeBearing:
+    case Sensor::Kind::kBeacons:
+      return sensor.station(0) + y(0) * Vec2(std::cos(y(1)), std::sin(y(1)));
+    default:
+      detail::reject(codes::kMissingField,
+                     "a goal given as an observation mean of a range-only or bearing-only "
+                     "sensor does not fix a position: give scenario.goal_position or the goal "
+                     "as {state, cov}",
+                     "/scenario/goal_position");
+  }
+  return Vec2::Zero();
 }
 
 bool is_shorthand(std::string_view n) {
@@ -179,9 +207,14 @@ RunSpec parse_run(const json& request, const Limits& limits) {
   // The preset's scenario in wire form, with the request's fields over it.
   json merged = have_base ? scenario_json(base) : json::object();
   if (auto s = r.optional("scenario")) {
-    s->allow_only({"model", "true_model", "initial_state", "initial_belief", "goal", "steps",
-                   "horizon", "control_bounds", "solver", "warm_start"},
+    s->allow_only({"model", "true_model", "initial_state", "initial_belief", "goal",
+                   "goal_position", "steps", "horizon", "control_bounds", "solver", "warm_start"},
                   "scenario");
+    // A new goal without a goal position: the position follows the new goal,
+    // not the preset's.
+    if (s->value().contains("goal") && !s->value().contains("goal_position")) {
+      merged.erase("goal_position");
+    }
     for (auto it = s->value().begin(); it != s->value().end(); ++it) {
       if (it.key() == "model" && it.value().is_object() && merged.contains("model")) {
         json& m = merged["model"];
@@ -208,6 +241,7 @@ RunSpec parse_run(const json& request, const Limits& limits) {
   scen.initial_belief = detail::parse_belief(sc.required("initial_belief"), scen.model);
   const detail::GoalWire goal = detail::parse_goal(sc.required("goal"), scen.model);
   scen.goal = goal.goal;
+  scen.goal_position = goal_position(sc, goal, scen.model);
   scen.steps = 30;
   if (auto st = sc.optional("steps")) scen.steps = st->limited(1, limits.max_steps, "--max-steps");
   scen.plan = detail::parse_plan_options(sc, scen.model, limits);

@@ -103,6 +103,8 @@ struct Context {
   bool have_best = false;
   bool failed = false;
   bool cancelled = false;
+  bool budget_spent = false;
+  int max_evaluations = 0;
   std::string failure;
   int evaluations = 0;
 };
@@ -118,7 +120,13 @@ double callback(unsigned n, const double* x, double* grad, void* data) {
     c->opt->force_stop();
     return fallback;
   };
-  if (c->failed || c->cancelled) return stop();
+  if (c->failed || c->cancelled || c->budget_spent) return stop();
+  // Some algorithms (LD_TNEWTON) ask for one evaluation past maxeval: the
+  // budget is enforced here so that it is a hard limit for every algorithm.
+  if (c->evaluations >= c->max_evaluations) {
+    c->budget_spent = true;
+    return stop();
+  }
   if (c->cancel != nullptr && c->cancel->load(std::memory_order_relaxed)) {
     c->cancelled = true;
     return stop();
@@ -182,6 +190,7 @@ MinimizeResult minimize(ObjectiveFunction& f, const std::vector<double>& x0,
   Context ctx;
   ctx.f = &f;
   ctx.cancel = cancel;
+  ctx.max_evaluations = options.max_evaluations;
   std::vector<double> x = r.x;
   SolverStatus status = SolverStatus::kFailure;
   std::string message;
@@ -215,6 +224,9 @@ MinimizeResult minimize(ObjectiveFunction& f, const std::vector<double>& x0,
     if (ctx.cancelled) {
       status = SolverStatus::kCancelled;
       message = "cancelled";
+    } else if (ctx.budget_spent) {
+      status = SolverStatus::kMaxEvaluations;
+      message = "the evaluation budget was spent";
     } else if (ctx.failed) {
       status = SolverStatus::kObjectiveFailed;
       message = ctx.failure;

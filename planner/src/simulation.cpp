@@ -125,7 +125,7 @@ Status simulate_trial(const Scenario& scenario, const Agent& agent, uint64_t see
       previous.resize(0, 0);
       StateVec m = belief.mean;
       for (int t = 0; t < popt.horizon; ++t) {
-        m = truth.dynamics.A * m;
+        m = scenario.model.dynamics.A * m;  // the agent's own prediction
         planned.row(t) = m.transpose();
       }
       out.solver_status.push_back(pr.solver_status == SolverStatus::kConverged
