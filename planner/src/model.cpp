@@ -22,7 +22,8 @@ void range_bearing_rows(const Vec2& d, int order, int i, int j, Sensor::Derivati
   const double r2 = d.squaredNorm();
   const double r = std::sqrt(r2);
   if (i >= 0) out.y(i) = r;
-  if (j >= 0) out.y(j) = std::atan2(d.y(), d.x());
+  // atan2 gives -pi for d = (-x, -0.0); bearings are in (-pi, pi].
+  if (j >= 0) out.y(j) = wrap_angle(std::atan2(d.y(), d.x()));
   if (order < 1) return;
   const Vec2 n = d / r;
   if (i >= 0) out.J.row(i) = n.transpose();
