@@ -214,14 +214,14 @@ namespace detail {
 
 // Whether any number in j is NaN or infinite; iterative.
 bool has_non_finite(const json& root) {
-  std::vector<const json*> todo{&root};
-  while (!todo.empty()) {
-    const json* j = todo.back();
-    todo.pop_back();
+  std::vector<const json*> pending{&root};
+  while (!pending.empty()) {
+    const json* j = pending.back();
+    pending.pop_back();
     if (j->is_number_float()) {
       if (!std::isfinite(j->get<double>())) return true;
     } else if (j->is_array() || j->is_object()) {
-      for (const auto& e : *j) todo.push_back(&e);
+      for (const auto& e : *j) pending.push_back(&e);
     }
   }
   return false;
@@ -233,17 +233,17 @@ namespace {
 
 // The pointer of the first non-finite number (after detail::has_non_finite).
 std::string non_finite_path(const json& root) {
-  std::vector<std::pair<const json*, std::string>> todo{{&root, ""}};
-  while (!todo.empty()) {
-    auto [j, path] = std::move(todo.back());
-    todo.pop_back();
+  std::vector<std::pair<const json*, std::string>> pending{{&root, ""}};
+  while (!pending.empty()) {
+    auto [j, path] = std::move(pending.back());
+    pending.pop_back();
     if (j->is_number_float() && !std::isfinite(j->get<double>())) return path;
     if (j->is_array()) {
       for (std::size_t i = 0; i < j->size(); ++i)
-        todo.emplace_back(&(*j)[i], path + "/" + std::to_string(i));
+        pending.emplace_back(&(*j)[i], path + "/" + std::to_string(i));
     } else if (j->is_object()) {
       for (auto e = j->begin(); e != j->end(); ++e) {
-        todo.emplace_back(&e.value(), path + "/" + detail::escape_pointer_token(e.key()));
+        pending.emplace_back(&e.value(), path + "/" + detail::escape_pointer_token(e.key()));
       }
     }
   }
