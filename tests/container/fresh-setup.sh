@@ -99,7 +99,14 @@ prove_run() {
     "http://127.0.0.1:$port/node_modules/plotly.js-cartesian-dist-min/plotly-cartesian.min.js" ||
     ct_die "the dashboard's Plotly bundle is not served"
   ct_log "GET /healthz: $body; GET / is the dashboard"
-  ct_stop_tree "$bg_pid" 30
+  # SIGTERM to the server (run.sh execs it); buildah run then returns.
+  local p srv=
+  for p in $(ct_descendants "$bg_pid"); do
+    [ "$(cat "/proc/$p/comm" 2>/dev/null)" = efeplan-server ] && srv="$p"
+  done
+  [ -n "$srv" ] && kill -TERM "$srv"
+  for _ in $(seq 1 300); do kill -0 "$bg_pid" 2>/dev/null || break; sleep 0.1; done
+  ct_stop_tree "$bg_pid" 10
   wait "$bg_pid" 2>/dev/null || true
   bg_pid=
   ct_log "run: passed in $(( $(ct_now) - t ))s"
