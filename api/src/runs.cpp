@@ -176,14 +176,14 @@ void check_same_dims(const Model& truth, const Model& model, const Field& f) {
 // Replace non-finite numbers by null (stored results: e.g. a standard error
 // over one repetition); iterative.
 void nullify_non_finite(json& root) {
-  std::vector<json*> todo{&root};
-  while (!todo.empty()) {
-    json* j = todo.back();
-    todo.pop_back();
+  std::vector<json*> pending{&root};
+  while (!pending.empty()) {
+    json* j = pending.back();
+    pending.pop_back();
     if (j->is_number_float()) {
       if (!std::isfinite(j->get<double>())) *j = nullptr;
     } else if (j->is_array() || j->is_object()) {
-      for (auto& e : *j) todo.push_back(&e);
+      for (auto& e : *j) pending.push_back(&e);
     }
   }
 }

@@ -31,11 +31,11 @@ TEST(OpenApi, DocumentsEveryEndpointOfTheContract) {
 
 TEST(OpenApi, EveryReferenceResolves) {
   const json doc = api::openapi_document(Limits{});
-  std::vector<const json*> todo{&doc};
+  std::vector<const json*> pending{&doc};
   int refs = 0;
-  while (!todo.empty()) {
-    const json* j = todo.back();
-    todo.pop_back();
+  while (!pending.empty()) {
+    const json* j = pending.back();
+    pending.pop_back();
     if (j->is_object()) {
       if (auto it = j->find("$ref"); it != j->end()) {
         const std::string ref = it->get<std::string>();
@@ -45,7 +45,7 @@ TEST(OpenApi, EveryReferenceResolves) {
       }
     }
     if (j->is_object() || j->is_array()) {
-      for (const auto& e : *j) todo.push_back(&e);
+      for (const auto& e : *j) pending.push_back(&e);
     }
   }
   EXPECT_GT(refs, 50);

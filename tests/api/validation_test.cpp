@@ -1192,15 +1192,15 @@ void scale_numbers(json& j, std::mt19937_64& rng) {
   static const double factors[] = {0.0, -1.0, 1e-8, 1e8, 1e150, 1e-150, 1e300};
   std::uniform_real_distribution<double> coin(0.0, 1.0);
   std::uniform_int_distribution<int> pick(0, 6);
-  std::vector<json*> todo{&j};
-  while (!todo.empty()) {
-    json* x = todo.back();
-    todo.pop_back();
+  std::vector<json*> pending{&j};
+  while (!pending.empty()) {
+    json* x = pending.back();
+    pending.pop_back();
     if (x->is_number() && coin(rng) < 0.08) {
       *x = x->get<double>() * factors[pick(rng)] +
            (x->get<double>() == 0 && coin(rng) < 0.5 ? 1e-3 : 0.0);
     } else if (x->is_array() || x->is_object()) {
-      for (auto& e : *x) todo.push_back(&e);
+      for (auto& e : *x) pending.push_back(&e);
     }
   }
 }
