@@ -5,7 +5,7 @@
 #
 # The build stage installs what it needs with the project's own
 # scripts/bootstrap.sh, builds the release preset and runs the fast tests
-# (all but the slow, browser, container and OpenAPI-validator ones). The runtime stage
+# (all but the slow, browser, container, hardening and OpenAPI-validator ones). The runtime stage
 # holds only the server, the dashboard's files and the shared libraries the
 # server links. tests/container/smoke.sh builds and runs this file for real.
 
@@ -20,11 +20,12 @@ RUN scripts/bootstrap.sh && rm -rf /var/lib/apt/lists/*
 COPY . .
 # Benchmarks are not part of the image or of its tests. The tests run here are
 # the fast ones that need nothing beyond bootstrap without --test: not the
-# slow, browser or container tests, nor the OpenAPI validator (its npm
-# packages come with --test).
+# slow, browser, container or hardening (crash loop, disk full) tests, nor the
+# OpenAPI validator (its npm packages come with --test); the short fuzz run
+# skips itself without clang.
 RUN cmake --preset release -DEFEPLAN_BUILD_BENCH=OFF \
  && cmake --build --preset release -j "$(nproc)" \
- && ctest --preset release -LE "slow|web|container" -E "openapi\.validator" -j "$(nproc)" \
+ && ctest --preset release -LE "slow|web|container|hardening" -E "openapi\.validator" -j "$(nproc)" \
  && cmake --install build/release --prefix /opt/efeplan \
  && test -x /opt/efeplan/bin/efeplan-server \
  && test -f /opt/efeplan/share/efeplan/web/index.html \

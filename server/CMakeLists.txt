@@ -26,6 +26,7 @@ set_source_files_properties(src/config.cpp PROPERTIES COMPILE_DEFINITIONS
 
 if(TARGET efeplan::api)
   add_library(efeplan_server_lib STATIC
+    src/front_door.cpp
     src/http.cpp
     src/runs.cpp
     src/routes.cpp

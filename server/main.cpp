@@ -8,6 +8,7 @@
 // SIGINT / SIGTERM: stop accepting and finish in-flight requests, cancel
 // running runs (marked failed, "interrupted"), close the database, exit 0.
 #include <pthread.h>
+#include <sys/resource.h>
 #include <csignal>
 
 #include <atomic>
@@ -68,8 +69,23 @@ int serve(const Config& config, const sigset_t& signals) {
     note("resumed " + std::to_string(n) + " queued run(s)");
   }
 
-  HttpServer http;
   Routes routes(config, *store, *queue, *runs, metrics);
+  FrontDoorOptions door;
+  door.threads = config.threads;
+  door.max_connections = config.max_connections;
+  door.max_inflight = config.max_inflight;
+  door.max_queued = config.max_queued;
+  door.header_timeout = std::chrono::milliseconds(config.header_timeout_ms);
+  door.request_timeout = std::chrono::milliseconds(config.request_timeout_ms);
+  door.keep_alive_max = config.keep_alive_max;
+  door.max_body = config.max_body;
+  FrontDoorEvents events;
+  events.answered = [&routes](std::string_view method, std::string_view path, int status,
+                              std::string_view code) {
+    routes.front_door_answered(method, path, status, code);
+  };
+  HttpServer http(door, std::move(events));
+  routes.set_front_door_stats([&http] { return http.front_door_stats(); });
   routes.install(http);
 
   int port = config.port;
@@ -163,6 +179,14 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   signal(SIGPIPE, SIG_IGN);
+
+  // Every open connection is a descriptor: raise the soft limit to the hard
+  // one so that --max-connections, not EMFILE, is what refuses clients.
+  rlimit files{};
+  if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < files.rlim_max) {
+    files.rlim_cur = files.rlim_max;
+    setrlimit(RLIMIT_NOFILE, &files);
+  }
 
   say("efeplan-server " + efeplan::api::version_info().value("version", std::string("?")) +
       " starting with\n" + describe(config));

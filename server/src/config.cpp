@@ -1,10 +1,12 @@
 // Flag and environment parsing (see config.hpp).
 #include "efeplan/server/config.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <filesystem>
 #include <limits>
 #include <sstream>
+#include <thread>
 #include <system_error>
 
 #ifndef EFEPLAN_SOURCE_WEB_ROOT
@@ -47,8 +49,34 @@ const std::vector<Option>& options() {
        "when set, /v1/ requests need 'Authorization: Bearer <key>'",
        [](Config& c, const std::string& v, long long) { c.api_key = v; }},
       {"threads", "EFEPLAN_THREADS", Kind::kInt, 1, 1024,
-       "HTTP threads, each serving one connection at a time (default 16)",
+       "threads executing requests, one complete request at a time each; one is always "
+       "kept from compute requests (default 16)",
        [](Config& c, const std::string&, long long v) { c.threads = static_cast<int>(v); }},
+      {"max-connections", "EFEPLAN_MAX_CONNECTIONS", Kind::kInt, 1, 1000000,
+       "open connections; a new one beyond this gets 503 and is closed (default 1024)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_connections = static_cast<int>(v);
+       }},
+      {"max-inflight", "EFEPLAN_MAX_INFLIGHT", Kind::kInt, 0, 1024,
+       "compute requests (POST filter, efe, plan, landscape, runs) executing at once; "
+       "0: one per CPU (default 0)",
+       [](Config& c, const std::string&, long long v) { c.max_inflight = static_cast<int>(v); }},
+      {"max-queued", "EFEPLAN_MAX_QUEUED", Kind::kInt, 0, 100000,
+       "compute requests that may wait for --max-inflight; beyond, 503 with Retry-After "
+       "at once (default: as many as --max-inflight)",
+       [](Config& c, const std::string&, long long v) { c.max_queued = static_cast<int>(v); }},
+      {"header-timeout-ms", "EFEPLAN_HEADER_TIMEOUT_MS", Kind::kInt, 100, 3600000,
+       "time for a request's line and headers to arrive, from its first byte; then 408 "
+       "(default 10000)",
+       [](Config& c, const std::string&, long long v) {
+         c.header_timeout_ms = static_cast<int>(v);
+       }},
+      {"request-timeout-ms", "EFEPLAN_REQUEST_TIMEOUT_MS", Kind::kInt, 100, 3600000,
+       "time for a request's body to arrive, and for its response to be written "
+       "(default 30000)",
+       [](Config& c, const std::string&, long long v) {
+         c.request_timeout_ms = static_cast<int>(v);
+       }},
       {"workers", "EFEPLAN_WORKERS", Kind::kInt, 1, 64, "runs executed at once (default 1)",
        [](Config& c, const std::string&, long long v) { c.workers = static_cast<int>(v); }},
       {"run-threads", "EFEPLAN_RUN_THREADS", Kind::kInt, 1, 64,
@@ -197,6 +225,10 @@ ParseResult parse_config(const std::vector<std::string>& args,
     }
   }
   if (c.web_root.empty()) c.web_root = default_web_root();
+  if (c.max_inflight == 0) {
+    c.max_inflight = static_cast<int>(std::max(1U, std::thread::hardware_concurrency()));
+  }
+  if (c.max_queued < 0) c.max_queued = c.max_inflight;
   if (c.db.empty()) {
     result.exit_code = 2;
     result.output = "efeplan-server: --db must not be empty\n";
@@ -214,6 +246,11 @@ std::string describe(const Config& c) {
       << "  web-root        " << c.web_root << "\n"
       << "  api-key         " << (c.api_key.empty() ? "not set (no authentication)" : "set") << "\n"
       << "  threads         " << c.threads << "\n"
+      << "  max-connections " << c.max_connections << "\n"
+      << "  max-inflight    " << c.max_inflight << "\n"
+      << "  max-queued      " << c.max_queued << "\n"
+      << "  header-timeout-ms  " << c.header_timeout_ms << "\n"
+      << "  request-timeout-ms " << c.request_timeout_ms << "\n"
       << "  workers         " << c.workers << "\n"
       << "  run-threads     " << c.run_threads << "\n"
       << "  queue-size      " << c.queue_size << "\n"

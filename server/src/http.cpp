@@ -6,12 +6,97 @@
 #include <mutex>
 #include <random>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sys/socket.h>
 
 #include "efeplan/server/runs.hpp"
 #include "efeplan/server/store.hpp"
 
 namespace efeplan::server {
+
+namespace {
+
+// "ip" and port of a socket address.
+void address_of(const sockaddr_storage& addr, std::string& ip, int& port) {
+  char buf[INET6_ADDRSTRLEN] = {0};
+  if (addr.ss_family == AF_INET) {
+    const auto* a = reinterpret_cast<const sockaddr_in*>(&addr);
+    ::inet_ntop(AF_INET, &a->sin_addr, buf, sizeof buf);
+    port = ntohs(a->sin_port);
+  } else if (addr.ss_family == AF_INET6) {
+    const auto* a = reinterpret_cast<const sockaddr_in6*>(&addr);
+    ::inet_ntop(AF_INET6, &a->sin6_addr, buf, sizeof buf);
+    port = ntohs(a->sin6_port);
+  } else {
+    port = 0;
+  }
+  ip = buf;
+}
+
+// cpp-httplib's view of a front-door connection during one request.
+class ConnectionStream final : public httplib::Stream {
+ public:
+  explicit ConnectionStream(FrontDoor::Connection& conn) : conn_(conn) {}
+  bool is_readable() const override { return conn_.readable(); }
+  bool is_writable() const override { return conn_.writable(); }
+  ssize_t read(char* ptr, size_t size) override { return conn_.read(ptr, size); }
+  ssize_t write(const char* ptr, size_t size) override { return conn_.write(ptr, size); }
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    sockaddr_storage addr{};
+    socklen_t len = sizeof addr;
+    if (::getpeername(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0) {
+      address_of(addr, ip, port);
+    }
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    sockaddr_storage addr{};
+    socklen_t len = sizeof addr;
+    if (::getsockname(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0) {
+      address_of(addr, ip, port);
+    }
+  }
+  socket_t socket() const override { return conn_.fd; }
+
+ private:
+  FrontDoor::Connection& conn_;
+};
+
+// cpp-httplib's listener hands each accepted socket to its task queue; this
+// one passes it straight to the front door on the listener's thread.
+class HandToFrontDoor final : public httplib::TaskQueue {
+ public:
+  explicit HandToFrontDoor(FrontDoor& door) : door_(door) {}
+  void enqueue(std::function<void()> fn) override { fn(); }
+  void shutdown() override { door_.shutdown(); }
+
+ private:
+  FrontDoor& door_;
+};
+
+}  // namespace
+
+HttpServer::HttpServer(FrontDoorOptions options, FrontDoorEvents events) {
+  door_ = std::make_unique<FrontDoor>(
+      options, std::move(events),
+      [this](FrontDoor::Connection& conn, bool close_connection, bool& connection_closed) {
+        return serve_one(conn, close_connection, connection_closed);
+      });
+  new_task_queue = [this] { return new HandToFrontDoor(*door_); };
+}
+
+HttpServer::~HttpServer() { door_->shutdown(); }
+
+bool HttpServer::process_and_close_socket(socket_t sock) {
+  door_->adopt(sock);
+  return true;
+}
+
+bool HttpServer::serve_one(FrontDoor::Connection& conn, bool close_connection,
+                           bool& connection_closed) {
+  ConnectionStream stream(conn);
+  return process_request(stream, close_connection, connection_closed, [](httplib::Request&) {});
+}
 
 bool HttpServer::set_backlog(int backlog) {
   // listen() on a listening socket only updates its backlog (Linux).
@@ -93,6 +178,13 @@ void map_exception(const httplib::Request& req, httplib::Response& res, std::exc
     if (e.busy()) {
       res.set_header("Retry-After", "1");
       send_error(res, api::ApiError(503, "database_busy", "the database is busy; retry later"));
+    } else if (e.disk_full()) {
+      // Nothing was stored; reads and the compute endpoints keep working.
+      log_error("request " + id + " " + req.method + " " + printable(req.path) +
+                ": database disk full: " + e.what());
+      send_error(res, api::ApiError(507, "insufficient_storage",
+                                    "the database's disk is full; nothing was stored (reads "
+                                    "still work); retry once space is freed"));
     } else {
       log_error("request " + id + " " + req.method + " " + printable(req.path) +
                 ": database error: " + e.what());

@@ -171,13 +171,53 @@ std::string Routes::read_body(const Request& req, const httplib::ContentReader& 
   return body;
 }
 
-void Routes::on_request_start(const Request& req, Response& res) const {
+bool Routes::on_request_start(const Request& req, Response& res) const {
   RequestContext& ctx = current_request();
   ctx.active = true;
   ctx.start = std::chrono::steady_clock::now();
   ctx.id = make_request_id(req.get_header_value("X-Request-Id"));
   ctx.route = "unmatched";
   res.set_header("X-Request-Id", ctx.id);
+  // cpp-httplib percent-decodes header values, so "%0d%0a" arrives as CR LF:
+  // no value with a control byte is let through to a handler.
+  for (const auto& [name, value] : req.headers) {
+    for (const char ch : value) {
+      const auto u = static_cast<unsigned char>(ch);
+      if (u < 0x20 && ch != '\t') {
+        send_json(res, 400,
+                  ApiError(400, "invalid_header",
+                           "the value of request header '" + printable(name.substr(0, 64)) +
+                               "' has a control character")
+                      .to_json());
+        return true;
+      }
+    }
+  }
+  // Bodies are plain JSON; a compressed one is refused before it is read.
+  const std::string coding = req.get_header_value("Content-Encoding");
+  if (!coding.empty() && coding != "identity") {
+    send_json(res, 415,
+              ApiError(415, "unsupported_encoding",
+                       "request bodies must not be compressed (Content-Encoding '" +
+                           printable(coding.substr(0, 32)) + "'); send plain JSON")
+                  .to_json());
+    return true;
+  }
+  return false;
+}
+
+void Routes::front_door_answered(std::string_view method, std::string_view path, int status,
+                                 std::string_view code) {
+  const std::string route = code == "overloaded" ? "refused" : "front_door";
+  metrics_.observe_request(route, method.empty() ? "-" : method, status, 0.0);
+  if (config_.access_log) {
+    const std::string text = "access id=- method=" + printable(method.empty() ? "-" : method) +
+                             " path=" + printable(path.empty() ? "-" : path) +
+                             " status=" + std::to_string(status) + " by=front_door code=" +
+                             std::string(code) + "\n";
+    std::lock_guard lock(log_mutex());
+    std::fwrite(text.data(), 1, text.size(), stderr);
+  }
 }
 
 void Routes::on_request_end(const Request& req, const Response& res) {
@@ -281,6 +321,17 @@ void Routes::metrics_text(Response& res) const {
                     static_cast<double>(queue_.running())});
   gauges.push_back(
       {"efeplan_run_workers", "Run worker threads.", "", static_cast<double>(queue_.workers())});
+  if (front_door_stats_) {
+    const FrontDoor::Stats fd = front_door_stats_();
+    gauges.push_back({"efeplan_http_open_connections", "Open client connections.", "",
+                      static_cast<double>(fd.open_connections)});
+    gauges.push_back({"efeplan_http_compute_executing",
+                      "Compute requests executing (at most --max-inflight).", "",
+                      static_cast<double>(fd.compute_running)});
+    gauges.push_back({"efeplan_http_compute_waiting",
+                      "Compute requests waiting (at most --max-queued).", "",
+                      static_cast<double>(fd.compute_waiting)});
+  }
   gauges.push_back(
       {"efeplan_process_resident_memory_bytes", "Resident set size.", "", resident_bytes()});
   gauges.push_back({"efeplan_uptime_seconds", "Seconds since the server started.", "",
@@ -290,8 +341,7 @@ void Routes::metrics_text(Response& res) const {
 }
 
 void Routes::install(httplib::Server& svr) {
-  const int threads = config_.threads;
-  svr.new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<size_t>(threads)); };
+  // Threads, connections and admission are the front door's (HttpServer).
   svr.set_payload_max_length(config_.max_body);
   svr.set_keep_alive_max_count(static_cast<size_t>(config_.keep_alive_max));
   svr.set_keep_alive_timeout(5);
@@ -300,8 +350,8 @@ void Routes::install(httplib::Server& svr) {
   svr.set_tcp_nodelay(true);
 
   svr.set_pre_routing_handler([this](const Request& req, Response& res) {
-    on_request_start(req, res);
-    return httplib::Server::HandlerResponse::Unhandled;
+    return on_request_start(req, res) ? httplib::Server::HandlerResponse::Handled
+                                      : httplib::Server::HandlerResponse::Unhandled;
   });
   svr.set_logger([this](const Request& req, const Response& res) { on_request_end(req, res); });
   svr.set_exception_handler(map_exception);

@@ -16,7 +16,12 @@ struct Config {
   std::string db = "./data/efeplan.db";
   std::string web_root;         // empty: default_web_root()
   std::string api_key;          // empty: no authentication
-  int threads = 16;             // HTTP worker threads (each serves one connection at a time)
+  int threads = 16;             // threads executing requests (one request at a time each)
+  int max_connections = 1024;   // open connections; beyond: 503 and close
+  int max_inflight = 0;         // compute requests executing at once; 0: one per CPU
+  int max_queued = -1;          // compute requests waiting; -1: as many as max_inflight
+  int header_timeout_ms = 10000;   // a request's head, from its first byte
+  int request_timeout_ms = 30000;  // its body, and writing its response
   int workers = 1;              // run workers: runs executing at once
   int run_threads = 1;          // threads per run (trials of one run in parallel)
   std::size_t queue_size = 16;  // runs that may wait

@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <exception>
+#include <memory>
 #include <string>
 #include <string_view>
 
@@ -13,14 +14,30 @@
 // defines a macro `_res` that breaks Eigen's headers when they come later.
 #include <httplib.h>
 
+#include "efeplan/server/front_door.hpp"
+
 namespace efeplan::server {
 
-// cpp-httplib's server with a wider accept queue: 0.11.4 listens with a
-// backlog of 5, so a burst of new connections (32 clients at once) overflows
-// it and some clients see resets or SYN retries. Call after bind.
+// cpp-httplib's server behind efeplan's front door (front_door.hpp): the
+// accepted sockets go to the front door's reactor, and its worker threads
+// run cpp-httplib's request parser and router one complete request at a
+// time. Also a wider accept queue: 0.11.4 listens with a backlog of 5, so a
+// burst of new connections overflows it (set_backlog, after bind).
 class HttpServer : public httplib::Server {
  public:
+  HttpServer(FrontDoorOptions options, FrontDoorEvents events);
+  ~HttpServer() override;
+  HttpServer(const HttpServer&) = delete;
+  HttpServer& operator=(const HttpServer&) = delete;
+
   bool set_backlog(int backlog);
+  [[nodiscard]] FrontDoor::Stats front_door_stats() const { return door_->stats(); }
+
+ private:
+  bool process_and_close_socket(socket_t sock) override;
+  bool serve_one(FrontDoor::Connection& conn, bool close_connection, bool& connection_closed);
+
+  std::unique_ptr<FrontDoor> door_;
 };
 
 // The request being served on this thread. cpp-httplib serves a connection's

@@ -5,13 +5,16 @@
 #pragma once
 
 #include <chrono>
+#include <functional>
 #include <string>
+#include <string_view>
 
 #include "efeplan/api/api.hpp"
 // After Eigen (via api.hpp): glibc's <resolv.h>, which httplib.h pulls in,
 // defines a macro `_res` that breaks Eigen's headers when they come later.
 #include <httplib.h>
 #include "efeplan/server/config.hpp"
+#include "efeplan/server/front_door.hpp"
 #include "efeplan/server/metrics.hpp"
 #include "efeplan/server/queue.hpp"
 #include "efeplan/server/runs.hpp"
@@ -30,8 +33,19 @@ class Routes {
   // the server settings (thread pool, body limit, timeouts).
   void install(httplib::Server& svr);
 
+  // A response the front door wrote itself (overload, timeouts, malformed
+  // heads): counted in /metrics and written to the access log.
+  void front_door_answered(std::string_view method, std::string_view path, int status,
+                           std::string_view code);
+  // The front door's connection and admission counts, for /metrics.
+  void set_front_door_stats(std::function<FrontDoor::Stats()> stats) {
+    front_door_stats_ = std::move(stats);
+  }
+
  private:
-  void on_request_start(const httplib::Request& req, httplib::Response& res) const;
+  // Starts the request's context; true when it already answered (a header
+  // with a control byte: 400; a Content-Encoding: 415).
+  bool on_request_start(const httplib::Request& req, httplib::Response& res) const;
   void on_request_end(const httplib::Request& req, const httplib::Response& res);
   // Bodies of 404/405/413/400 responses that cpp-httplib produced itself.
   void fill_error(const httplib::Request& req, httplib::Response& res) const;
@@ -55,6 +69,7 @@ class Routes {
   StaticFiles static_files_;
   std::string openapi_text_;
   std::chrono::steady_clock::time_point started_;
+  std::function<FrontDoor::Stats()> front_door_stats_;
 };
 
 }  // namespace efeplan::server
