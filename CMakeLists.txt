@@ -53,8 +53,26 @@ if(EFEPLAN_SANITIZE)
   add_compile_options(-fsanitize=${EFEPLAN_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${EFEPLAN_SANITIZE})
 endif()
+# libFuzzer harnesses (tests/fuzz, scripts/fuzz.sh): clang only; every target
+# gets coverage instrumentation, ASan and UBSan.
+option(EFEPLAN_FUZZ "Build the libFuzzer harnesses of tests/fuzz (clang)" OFF)
+if(EFEPLAN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "EFEPLAN_FUZZ needs clang for libFuzzer (CXX=clang++-14)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 add_subdirectory(planner)
+if(EFEPLAN_SANITIZE)
+  # The installed library of a sanitizer build calls into the sanitizer
+  # runtime, so a program that links it (examples/consumer) needs the flag too.
+  string(REPLACE "," "$<COMMA>" efeplan_sanitize_genex "${EFEPLAN_SANITIZE}")
+  target_link_options(efeplan_planner INTERFACE
+    $<INSTALL_INTERFACE:-fsanitize=${efeplan_sanitize_genex}>)
+endif()
 if(EFEPLAN_BUILD_SERVER)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/api/CMakeLists.txt)
     add_subdirectory(api)
@@ -66,6 +84,28 @@ endif()
 add_subdirectory(tools)
 if(EFEPLAN_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(EFEPLAN_SANITIZE AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # On instrumented code GCC 12's -Wmaybe-uninitialized flags std::regex's
+  # own std::function members (false positives); the targets that compile
+  # std::regex (the routes, the server tests) skip that warning here. The dev
+  # and release builds keep it.
+  set(efeplan_regex_targets efeplan_server_lib)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/server/CMakeLists.txt AND TARGET efeplan-server
+     AND EFEPLAN_BUILD_TESTS)
+    get_property(efeplan_server_tests DIRECTORY tests/server PROPERTY BUILDSYSTEM_TARGETS)
+    list(APPEND efeplan_regex_targets ${efeplan_server_tests})
+  endif()
+  foreach(t IN LISTS efeplan_regex_targets)
+    if(NOT TARGET ${t})
+      continue()
+    endif()
+    get_target_property(efeplan_type ${t} TYPE)
+    if(efeplan_type STREQUAL "EXECUTABLE" OR efeplan_type MATCHES "_LIBRARY$"
+       AND NOT efeplan_type STREQUAL "INTERFACE_LIBRARY")
+      target_compile_options(${t} PRIVATE -Wno-maybe-uninitialized)
+    endif()
+  endforeach()
 endif()
 if(EFEPLAN_BUILD_BENCH)
   add_subdirectory(bench)

@@ -35,8 +35,8 @@ FROM debian:bookworm-slim
 # The shared libraries efeplan-server links (read off `ldd` on the release
 # binary; the check below fails the build when one is missing). libstdc++6,
 # libgcc-s1 and libc6 are in the base image already.
-RUN apt-get update \
- && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
+RUN apt-get -o Acquire::Retries=3 update \
+ && DEBIAN_FRONTEND=noninteractive apt-get -o Acquire::Retries=3 install -y --no-install-recommends \
       libnlopt-cxx0 libcpp-httplib0.11 libsqlite3-0 libssl3 zlib1g libbrotli1 \
  && apt-get clean \
  && rm -rf /var/lib/apt/lists/* \

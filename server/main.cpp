@@ -54,19 +54,26 @@ int serve(const Config& config, const sigset_t& signals) {
     note(std::string("efeplan-server: cannot open the database: ") + e.what());
     return 1;
   }
-  if (const int n = store->mark_interrupted("the server stopped while the run was in progress");
-      n > 0) {
-    note("recovered " + std::to_string(n) + " interrupted run(s): marked failed");
-  }
-
   Metrics metrics;
   auto queue = std::make_unique<JobQueue>(config.workers, config.queue_size);
   RunService::Options run_options;
   run_options.limits = limits_from(config);
   run_options.run_threads = config.run_threads;
-  auto runs = std::make_unique<RunService>(*store, *queue, run_options);
-  if (const int n = runs->resume_queued(); n > 0) {
-    note("resumed " + std::to_string(n) + " queued run(s)");
+  std::unique_ptr<RunService> runs;
+  // Start-up recovery writes to the store; a failure there is reported and
+  // ends the process with status 1, not with an uncaught exception.
+  try {
+    if (const int n = store->mark_interrupted("the server stopped while the run was in progress");
+        n > 0) {
+      note("recovered " + std::to_string(n) + " interrupted run(s): marked failed");
+    }
+    runs = std::make_unique<RunService>(*store, *queue, run_options);
+    if (const int n = runs->resume_queued(); n > 0) {
+      note("resumed " + std::to_string(n) + " queued run(s)");
+    }
+  } catch (const StoreError& e) {
+    note(std::string("efeplan-server: start-up recovery failed on the database: ") + e.what());
+    return 1;
   }
 
   Routes routes(config, *store, *queue, *runs, metrics);
@@ -135,7 +142,12 @@ int serve(const Config& config, const sigset_t& signals) {
     // A run did not reach a cancellation check in time: record it and leave
     // without touching the store the worker still holds (WAL keeps the file
     // consistent).
-    store->mark_interrupted("the server stopped while the run was in progress");
+    try {
+      store->mark_interrupted("the server stopped while the run was in progress");
+    } catch (const StoreError& e) {
+      note(std::string("efeplan-server: could not mark the run interrupted: ") + e.what() +
+           " (the next start does)");
+    }
     note("efeplan-server: a run did not stop within the shutdown timeout; exiting");
     std::fflush(nullptr);
     std::_Exit(0);

@@ -12,3 +12,15 @@ endforeach()
 add_test(NAME install_consumer
          COMMAND ${PROJECT_SOURCE_DIR}/examples/consumer/check.sh ${PROJECT_BINARY_DIR})
 set_tests_properties(install_consumer PROPERTIES LABELS "planner;install" TIMEOUT 300)
+
+# Fuzz harnesses and the replay of their corpus (tests/fuzz/README.md).
+add_subdirectory(fuzz)
+
+# Hardening checks against the real server binary (label "hardening").
+if(TARGET efeplan-server)
+  add_subdirectory(hardening)
+endif()
+
+# The Dockerfile built and run with buildah (label "container"): skipped
+# unless EFEPLAN_CONTAINER_TEST=1 or CI=true, which .ci/run sets.
+add_subdirectory(container)

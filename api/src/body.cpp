@@ -2,10 +2,17 @@
 //
 // parse_body first scans the text iteratively for its nesting depth, so that
 // nothing recursive (nlohmann's dump, copy or comparison) ever sees a
-// document deeper than Limits::max_depth. It then parses with a SAX handler
-// that builds the document while tracking the JSON pointer of the value being
-// read, so that a number beyond the range of a double (1e400), or a repeated
-// key, is reported with the pointer to where it stands.
+// document deeper than Limits::max_depth, and for strings longer than any
+// field takes (lexing a megabyte string costs tens of milliseconds). It then
+// parses with a SAX handler that builds the document while tracking the JSON
+// pointer of the value being read, so that a number beyond the range of a
+// double (1e400), or a repeated key, is reported with the pointer to where it
+// stands. The handler also bounds the size of the document it builds
+// (entries per array or object, values in all; detail::body_bounds): a body
+// of a million numbers where a request takes two is refused after the first
+// thousand, before the cost of building and freeing a million JSON values is
+// paid.
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -28,12 +35,20 @@ json ApiError::to_json() const {
 
 namespace {
 
-// Deepest nesting of arrays and objects in the text, outside strings; stops
-// counting (and returns) as soon as `limit` is exceeded. Malformed text is
-// scanned all the same: the parser reports it afterwards.
-int nesting_depth(std::string_view text, int limit) {
-  int depth = 0, deepest = 0;
+struct Shape {
+  int deepest = 0;           // deepest nesting of arrays and objects
+  bool long_string = false;  // a string or key longer than the bound
+};
+
+// The nesting depth of the text outside strings, and whether a string is
+// longer than `max_string` bytes; stops (and returns) as soon as `limit` is
+// exceeded or such a string is found. Malformed text is scanned all the same:
+// the parser reports it afterwards.
+Shape scan_shape(std::string_view text, int limit, std::size_t max_string) {
+  int depth = 0;
+  Shape shape;
   bool in_string = false, escaped = false;
+  std::size_t length = 0;
   for (const char c : text) {
     if (in_string) {
       if (escaped) {
@@ -42,18 +57,24 @@ int nesting_depth(std::string_view text, int limit) {
         escaped = true;
       } else if (c == '"') {
         in_string = false;
+        continue;
+      }
+      if (++length > max_string) {  // the string's bytes as written
+        shape.long_string = true;
+        return shape;
       }
       continue;
     }
     switch (c) {
       case '"':
         in_string = true;
+        length = 0;
         break;
       case '[':
       case '{':
-        if (++depth > deepest) {
-          deepest = depth;
-          if (deepest > limit) return deepest;
+        if (++depth > shape.deepest) {
+          shape.deepest = depth;
+          if (shape.deepest > limit) return shape;
         }
         break;
       case ']':
@@ -64,13 +85,20 @@ int nesting_depth(std::string_view text, int limit) {
         break;
     }
   }
-  return deepest;
+  return shape;
 }
 
 // Builds the document like nlohmann's own DOM parser, and knows the pointer of
 // the value it is about to receive.
 class Builder {
  public:
+  // No array of any request has more than `max_elements` entries (the
+  // longest are filter steps and control sequences, bounded by --max-steps
+  // and --max-horizon), no object that many fields, and no request more
+  // than `max_values` values.
+  Builder(std::size_t max_elements, std::size_t max_values)
+      : max_elements_(max_elements), max_values_(max_values) {}
+
   using number_integer_t = json::number_integer_t;
   using number_unsigned_t = json::number_unsigned_t;
   using number_float_t = json::number_float_t;
@@ -99,6 +127,12 @@ class Builder {
 
   bool key(string_t& k) {
     auto& obj = stack_.back()->get_ref<json::object_t&>();
+    if (obj.size() >= max_elements_) {
+      return error(422, api::detail::codes::kLimitExceeded,
+                   "the object has more than " + std::to_string(max_elements_) +
+                       " fields; no object of a request has that many",
+                   paths_.back());
+    }
     key_ = k;
     if (obj.find(k) != obj.end()) {
       return error(422, api::detail::codes::kDuplicateField,
@@ -130,7 +164,16 @@ class Builder {
     return paths_.back() + "/" + api::detail::escape_pointer_token(key_);
   }
 
+  // Where the value goes, or nullptr (and the error recorded) when the
+  // document would grow past its bounds.
   json* place(json&& v) {
+    if (++values_ > max_values_) {
+      error(422, api::detail::codes::kLimitExceeded,
+            "the body has more than " + std::to_string(max_values_) +
+                " values; no request needs that many",
+            child_path());
+      return nullptr;
+    }
     if (stack_.empty()) {
       root = std::move(v);
       return &root;
@@ -138,6 +181,13 @@ class Builder {
     json* top = stack_.back();
     if (top->is_array()) {
       auto& arr = top->get_ref<json::array_t&>();
+      if (arr.size() >= max_elements_) {
+        error(422, api::detail::codes::kLimitExceeded,
+              "the array has more than " + std::to_string(max_elements_) +
+                  " entries; no field of a request takes that many",
+              paths_.back());
+        return nullptr;
+      }
       arr.push_back(std::move(v));
       return &arr.back();
     }
@@ -145,14 +195,12 @@ class Builder {
     return slot_;
   }
 
-  bool put(json&& v) {
-    place(std::move(v));
-    return true;
-  }
+  bool put(json&& v) { return place(std::move(v)) != nullptr; }
 
   bool open(json&& container) {
     std::string p = child_path();
     json* j = place(std::move(container));
+    if (j == nullptr) return false;
     stack_.push_back(j);
     paths_.push_back(std::move(p));
     return true;
@@ -179,6 +227,9 @@ class Builder {
   std::vector<std::string> paths_;
   std::string key_;
   json* slot_ = nullptr;
+  std::size_t max_elements_;
+  std::size_t max_values_;
+  std::size_t values_ = 0;
 };
 
 }  // namespace
@@ -189,12 +240,19 @@ json parse_body(std::string_view body, const Limits& limits) {
                    "the body has " + std::to_string(body.size()) + " bytes; the limit is " +
                        std::to_string(limits.max_body));
   }
-  if (nesting_depth(body, limits.max_depth) > limits.max_depth) {
+  const detail::BodyBounds bounds = detail::body_bounds(limits);
+  const Shape shape = scan_shape(body, limits.max_depth, bounds.string_bytes);
+  if (shape.deepest > limits.max_depth) {
     throw ApiError(400, detail::codes::kTooDeep,
                    "the body nests arrays or objects deeper than " +
                        std::to_string(limits.max_depth) + " levels");
   }
-  Builder builder;
+  if (shape.long_string) {
+    throw ApiError(422, detail::codes::kLimitExceeded,
+                   "the body has a string longer than " + std::to_string(bounds.string_bytes) +
+                       " bytes; no field of a request takes that many");
+  }
+  Builder builder(bounds.entries, bounds.values);
   const bool ok = json::sax_parse(body.data(), body.data() + body.size(), &builder,
                                   json::input_format_t::json, /*strict=*/true);
   if (builder.failed) {
@@ -211,6 +269,16 @@ json parse_body(std::string_view body, const Limits& limits) {
 }
 
 namespace detail {
+
+BodyBounds body_bounds(const Limits& limits) {
+  // Generous: a request at every configured limit stays well below them (a
+  // filter request of max_steps steps has 7 values a step; no string of a
+  // request, names and enum values, comes near 64 KiB).
+  const std::size_t longest = std::max<std::size_t>(
+      {1024, static_cast<std::size_t>(std::max(limits.max_steps, 0)),
+       static_cast<std::size_t>(std::max(limits.max_horizon, 0))});
+  return {longest, 16 * longest, 65536};
+}
 
 // Whether any number in j is NaN or infinite; iterative.
 bool has_non_finite(const json& root) {

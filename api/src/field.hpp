@@ -60,6 +60,16 @@ std::string type_name(const json& j);
 // Whether any number in j is NaN or infinite (iterative walk).
 bool has_non_finite(const json& root);
 
+// parse_body's bounds on the document it builds (422 limit_exceeded beyond):
+// entries of one array or fields of one object, values in the whole body,
+// bytes of one string as written.
+struct BodyBounds {
+  std::size_t entries;
+  std::size_t values;
+  std::size_t string_bytes;
+};
+BodyBounds body_bounds(const Limits& limits);
+
 class Field {
  public:
   Field(const json& value, std::string path) : j_(&value), path_(std::move(path)) {}

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "efeplan/api/api.hpp"
+#include "field.hpp"
 
 namespace efeplan::api {
 
@@ -827,6 +828,7 @@ json openapi_document(const Limits& limits) {
     s["RunRequest"]["properties"]["repetitions"]["default"] = limits.max_repetitions;
   }
   auto& desc = doc["info"]["description"].get_ref<std::string&>();
+  const detail::BodyBounds bounds = detail::body_bounds(limits);
   desc += "\n\nThis server's limits: horizon <= " + std::to_string(limits.max_horizon) +
           " (--max-horizon), repetitions <= " + std::to_string(limits.max_repetitions) +
           " (--max-repetitions), grid <= " + std::to_string(limits.max_grid) + " x " +
@@ -834,7 +836,10 @@ json openapi_document(const Limits& limits) {
           " (--max-grid), steps <= " + std::to_string(limits.max_steps) +
           " (--max-steps), body <= " + std::to_string(limits.max_body) +
           " bytes (--max-body, 413 beyond), nesting <= " + std::to_string(limits.max_depth) +
-          " levels (400 beyond). Going past a limit is 422 "
+          " levels (400 beyond), arrays and objects <= " + std::to_string(bounds.entries) +
+          " entries, values in a body <= " + std::to_string(bounds.values) +
+          ", strings <= " + std::to_string(bounds.string_bytes) +
+          " bytes. Going past a limit is 422 "
           "`limit_exceeded`.";
 
   const Examples& ex = examples();

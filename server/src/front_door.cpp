@@ -25,6 +25,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// How long a connection answered for the last time may keep sending.
+constexpr std::chrono::milliseconds kLinger{2000};
+
 // Milliseconds until `t`, clamped to [0, cap] for poll().
 int ms_until(Clock::time_point t, int cap) {
   const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(t - Clock::now()).count();
@@ -279,6 +282,20 @@ void FrontDoor::close_connection(std::unique_ptr<Connection> c) {
   --open_;
 }
 
+void FrontDoor::linger(std::unique_ptr<Connection> c) {
+  if (!c || c->fd < 0) return;
+  if (stopping_ || c->eof) {
+    close_connection(std::move(c));
+    return;
+  }
+  ::shutdown(c->fd, SHUT_WR);
+  c->draining = true;
+  c->buffer.clear();
+  c->buffer.shrink_to_fit();
+  c->deadline = Clock::now() + kLinger;
+  to_reactor(std::move(c));
+}
+
 void FrontDoor::answer(Connection& c, int status, std::string_view code, std::string_view message,
                        bool keep_open, std::string_view extra_headers) {
   const std::string id = make_request_id("");
@@ -358,6 +375,8 @@ FrontDoor::Head FrontDoor::examine(Connection& c) {
     bool chunked = false;
     bool other_coding = false;
     bool expect_continue = false;
+    int authorizations = 0;
+    int hosts = 0;
     std::size_t expect_begin = 0;
     std::size_t expect_end = 0;
     unsigned long long length = 0;
@@ -374,6 +393,17 @@ FrontDoor::Head FrontDoor::examine(Connection& c) {
           answer(c, 400, "invalid_header",
                  "the request header '" + std::string(name.substr(0, 32)) +
                      "' is reserved for the server",
+                 false);
+          return Head::kClose;
+        }
+        // Fields that must appear once (RFC 9110 5.3, RFC 9112 3.2): with
+        // two, which one a check reads would decide (say a proxy checked the
+        // other Authorization).
+        if ((iequals(name, "Authorization") && ++authorizations > 1) ||
+            (iequals(name, "Host") && ++hosts > 1)) {
+          answer(c, 400, "invalid_header",
+                 "the request header '" + std::string(name.substr(0, 32)) +
+                     "' is given more than once",
                  false);
           return Head::kClose;
         }
@@ -467,7 +497,7 @@ void FrontDoor::dispatch(std::unique_ptr<Connection> c) {
                  " compute requests; retry later",
              c->whole && !c->eof, "Retry-After: 1\r\n");
       if (!c->whole || c->eof) {
-        close_connection(std::move(c));
+        linger(std::move(c));
         return;
       }
       c->buffer.erase(0, c->region);
@@ -529,8 +559,12 @@ void FrontDoor::worker_loop() {
       }
       ready_cv_.notify_one();
     }
-    if (!ok || closed || last) {
+    if (!ok) {
       close_connection(std::move(c));
+      continue;
+    }
+    if (closed || last) {
+      linger(std::move(c));
       continue;
     }
     // The request's bytes are gone, read or not (a request refused before its
@@ -559,8 +593,9 @@ void FrontDoor::reactor_loop() {
   // Examines a connection's bytes; hands it to a worker, keeps it, or closes it.
   auto advance = [&](std::unique_ptr<Connection> c) -> std::unique_ptr<Connection> {
     const Head h = examine(*c);
-    if (h == Head::kClose) {
-      close_connection(std::move(c));
+    if (h == Head::kClose) {  // answered with an error: the client may still be sending
+      ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
+      linger(std::move(c));
       return nullptr;
     }
     if (h == Head::kReady) {
@@ -590,8 +625,26 @@ void FrontDoor::reactor_loop() {
       if (it == held.end()) continue;
       std::unique_ptr<Connection> c = std::move(it->second);
       held.erase(it);
-      // Read what is there, up to what one request may need.
       char chunk[16384];
+      if (c->draining) {  // read and drop, until the client closes
+        bool done = false;
+        for (int k = 0; k < 64; ++k) {
+          const ssize_t r = ::recv(c->fd, chunk, sizeof chunk, 0);
+          if (r > 0) continue;
+          if (r < 0 && errno == EINTR) continue;
+          done = r == 0 || (errno != EAGAIN && errno != EWOULDBLOCK);
+          break;
+        }
+        if (done) {
+          ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
+          close_connection(std::move(c));
+        } else {
+          const int kfd = c->fd;
+          held.emplace(kfd, std::move(c));
+        }
+        continue;
+      }
+      // Read what is there, up to what one request may need.
       for (;;) {
         if (c->buffer.size() >= read_cap) break;
         const ssize_t r = ::recv(c->fd, chunk, sizeof chunk, 0);
@@ -648,6 +701,7 @@ void FrontDoor::reactor_loop() {
     const auto now = Clock::now();
     if (now - last_scan >= std::chrono::milliseconds(50)) {
       last_scan = now;
+      std::vector<std::unique_ptr<Connection>> late_ones;  // answered 408: linger
       for (auto it = held.begin(); it != held.end();) {
         Connection& c = *it->second;
         if (now < c.deadline) {
@@ -657,17 +711,22 @@ void FrontDoor::reactor_loop() {
         ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c.fd, nullptr);
         // A connection that sent nothing closes silently (browsers open
         // spare ones); a request cut short gets 408.
-        if (c.reading && !c.buffer.empty()) {
+        if (!c.draining && c.reading && !c.buffer.empty()) {
           answer(c, 408, "request_timeout",
                  c.head_done ? "the request body did not arrive within " +
                                    std::to_string(options_.request_timeout.count()) + " ms"
                              : "the request head did not arrive within " +
                                    std::to_string(options_.header_timeout.count()) + " ms",
                  false);
+          std::unique_ptr<Connection> late = std::move(it->second);
+          it = held.erase(it);
+          late_ones.push_back(std::move(late));
+          continue;
         }
         close_connection(std::move(it->second));
         it = held.erase(it);
       }
+      for (auto& c : late_ones) linger(std::move(c));
     }
   }
 

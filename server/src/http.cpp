@@ -203,6 +203,8 @@ void map_exception(const httplib::Request& req, httplib::Response& res, std::exc
 
 bool authorized(const httplib::Request& req, const std::string& api_key) {
   if (api_key.empty()) return true;
+  // One Authorization header: with two, which one a check reads would decide.
+  if (req.get_header_value_count("Authorization") != 1) return false;
   const std::string expected = "Bearer " + api_key;
   const std::string given = req.get_header_value("Authorization");
   // Constant time in the key's length: no early exit on the first mismatch.

@@ -277,6 +277,13 @@ ApiError Routes::unrouted(const Request& req, Response& res) const {
     return {401, "unauthorized",
             "this server needs 'Authorization: Bearer <key>' on /v1/ requests"};
   }
+  // A GET or HEAD outside /v1/ that the static route did not take (a path
+  // the pattern cannot match, such as one with a decoded newline) is a
+  // missing file, not a wrong method.
+  if (!is_v1(req.path) && (req.method == "GET" || req.method == "HEAD")) {
+    res.status = 404;
+    return {404, "not_found", "no such file"};
+  }
   if (const char* allow = allowed_methods(req.path)) {
     res.status = 405;
     res.set_header("Allow", allow);

@@ -136,6 +136,7 @@ void RunService::execute(const std::string& id, const api::RunSpec& spec,
   if (token.cancelled() || !store_.mark_running(id)) return;  // deleted meanwhile
   std::mutex error_mutex;
   std::string storage_error;
+  bool disk_full = false;  // the storage error was a full disk
   bool run_gone = false;
 
   MonteCarloOptions mc;
@@ -161,6 +162,8 @@ void RunService::execute(const std::string& id, const api::RunSpec& spec,
     } catch (const std::exception& e) {
       std::lock_guard lock(error_mutex);
       if (storage_error.empty()) storage_error = e.what();
+      const auto* se = dynamic_cast<const StoreError*>(&e);
+      disk_full = disk_full || (se != nullptr && se->disk_full());
       return false;
     }
     return token.reason() == CancelToken::Reason::kNone;
@@ -189,7 +192,9 @@ void RunService::execute(const std::string& id, const api::RunSpec& spec,
   if (run_gone) return;
   if (!storage_error.empty()) {
     log_line("run " + id + ": storing a trial failed: " + storage_error);
-    store_.fail_run(id, kFailed, "storage_error", "a trial could not be stored");
+    store_.fail_run(id, kFailed, disk_full ? "disk_full" : "storage_error",
+                    disk_full ? "the database's disk is full: a trial could not be stored"
+                              : "a trial could not be stored");
     return;
   }
   if (!status.ok()) {

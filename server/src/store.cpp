@@ -1,8 +1,13 @@
 // The SQLite run store (see store.hpp for the durability choices).
 #include "efeplan/server/store.hpp"
 
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
 
+#include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <string_view>
 #include <unordered_map>
@@ -13,6 +18,14 @@ namespace efeplan::server {
 bool StoreError::busy() const {
   const int primary = code_ & 0xff;
   return primary == SQLITE_BUSY || primary == SQLITE_LOCKED;
+}
+
+bool StoreError::disk_full() const {
+  const int primary = code_ & 0xff;
+  // SQLite reports a short or ENOSPC write as SQLITE_FULL; growing the -shm
+  // file or truncating reports SQLITE_IOERR_* with the errno kept aside.
+  return primary == SQLITE_FULL ||
+         (primary == SQLITE_IOERR && (errno_ == ENOSPC || errno_ == EDQUOT));
 }
 
 namespace {
@@ -69,7 +82,20 @@ static_assert(std::size(kMigrations) == kSchemaVersion);
   std::string msg(what);
   msg += ": ";
   msg += db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
-  throw StoreError(msg, db != nullptr ? sqlite3_extended_errcode(db) : rc);
+  const int code = db != nullptr ? sqlite3_extended_errcode(db) : rc;
+  const int os_errno = db != nullptr ? sqlite3_system_errno(db) : 0;
+  if ((code & 0xff) == SQLITE_FULL || os_errno == ENOSPC || os_errno == EDQUOT) {
+    msg += " (the disk holding the database is full)";
+  }
+  throw StoreError(msg, code, os_errno);
+}
+
+// Space the file system still offers an unprivileged writer in `folder`;
+// nullopt when it cannot tell.
+std::optional<std::uintmax_t> available_bytes(const std::filesystem::path& folder) {
+  struct statvfs st {};
+  if (::statvfs(folder.c_str(), &st) != 0) return std::nullopt;
+  return static_cast<std::uintmax_t>(st.f_bavail) * static_cast<std::uintmax_t>(st.f_frsize);
 }
 
 }  // namespace
@@ -242,7 +268,80 @@ Store::Store(std::filesystem::path path, Options options)
     }
   }
   writer_ = open_connection(true);
+  if (options_.reserve_bytes > 0) {
+    reserve_path_ = path_;
+    reserve_path_ += "-reserve";
+    // A disk already full at start-up: status changes may still commit,
+    // data waits for space (see write()).
+    disk_full_ = !take_reserve();
+  }
   migrate();
+}
+
+bool Store::take_reserve() {
+  if (reserve_path_.empty()) return true;
+  const auto no_space = [](int e) { return e == ENOSPC || e == EDQUOT; };
+  const int fd = ::open(reserve_path_.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    if (no_space(errno)) return false;
+    // The folder refuses the file for another reason: run without a reserve
+    // rather than mistake that for a full disk.
+    reserve_path_.clear();
+    return true;
+  }
+  // Real blocks, not a sparse file: posix_fallocate (glibc writes the blocks
+  // itself on file systems without fallocate).
+  const int rc = ::posix_fallocate(fd, 0, static_cast<off_t>(options_.reserve_bytes));
+  if (rc != 0) {
+    // Whatever part was allocated goes back to the database.
+    (void)::ftruncate(fd, 0);
+    ::close(fd);
+    ::unlink(reserve_path_.c_str());
+    reserve_held_ = false;
+    if (no_space(rc)) return false;
+    reserve_path_.clear();
+    return true;
+  }
+  ::close(fd);
+  reserve_held_ = true;
+  return true;
+}
+
+bool Store::release_reserve() {
+  if (!reserve_held_) return false;
+  reserve_held_ = false;
+  return ::unlink(reserve_path_.c_str()) == 0;
+}
+
+// The full-disk rules (store.hpp): after a write failed for want of space,
+// writes that add data are refused until the file system has room for the
+// reserve again plus as much for data; the reserve's space, given back at
+// the failure, lets status changes through.
+template <typename Body>
+auto Store::write(Write kind, Body&& body) {
+  std::lock_guard lock(write_mutex_);
+  if (disk_full_.load()) {
+    const std::uintmax_t margin = std::max<std::uintmax_t>(options_.reserve_bytes, 64 * 1024);
+    const auto room = available_bytes(path_.has_parent_path() ? path_.parent_path() : ".");
+    if (room && *room >= options_.reserve_bytes + margin && take_reserve()) {
+      disk_full_ = false;  // space is back
+    } else if (kind == Write::kGrowth) {
+      throw StoreError("the disk holding " + path_.string() +
+                           " is full; new data is refused until space is freed",
+                       SQLITE_FULL);
+    }
+  }
+  try {
+    return body();
+  } catch (const StoreError& e) {
+    if (!e.disk_full()) throw;
+    disk_full_ = true;
+    const bool released = release_reserve();  // room for the status changes that follow
+    if (kind == Write::kGrowth || !released) throw;
+  }
+  // A status change that failed for want of space: once more, with the
+  // reserve's space.
+  return body();
 }
 
 Store::~Store() {
@@ -282,6 +381,7 @@ std::unique_ptr<Store::Connection> Store::open_connection(bool writer) const {
     }
   }
   c->exec("PRAGMA synchronous = NORMAL");
+  c->exec("PRAGMA temp_store = MEMORY");
   return c;
 }
 
@@ -329,129 +429,136 @@ int64_t Store::now_ms() {
 }
 
 void Store::create_run(const NewRun& run) {
-  std::lock_guard lock(write_mutex_);
-  Transaction txn(*writer_);
-  const int64_t now = now_ms();
-  writer_
-      ->prepare(
-          "INSERT INTO runs (id, name, status, config, config_hash, total, completed, "
-          "created_at, updated_at) VALUES (?1, ?2, 'queued', ?3, ?4, ?5, 0, ?6, ?6)")
-      .bind(1, run.id)
-      .bind(2, run.name)
-      .bind(3, run.config)
-      .bind(4, run.config_hash)
-      .bind(5, run.total)
-      .bind(6, now)
-      .run();
-  txn.commit();
+  return write(Write::kGrowth, [&] {
+    Transaction txn(*writer_);
+    const int64_t now = now_ms();
+    writer_
+        ->prepare(
+            "INSERT INTO runs (id, name, status, config, config_hash, total, completed, "
+            "created_at, updated_at) VALUES (?1, ?2, 'queued', ?3, ?4, ?5, 0, ?6, ?6)")
+        .bind(1, run.id)
+        .bind(2, run.name)
+        .bind(3, run.config)
+        .bind(4, run.config_hash)
+        .bind(5, run.total)
+        .bind(6, now)
+        .run();
+    txn.commit();
+  });
 }
 
 bool Store::mark_running(const std::string& id) {
-  std::lock_guard lock(write_mutex_);
-  Transaction txn(*writer_);
-  const int64_t now = now_ms();
-  writer_
-      ->prepare(
-          "UPDATE runs SET status = 'running', started_at = ?2, updated_at = ?2 "
-          "WHERE id = ?1 AND status = 'queued'")
-      .bind(1, id)
-      .bind(2, now)
-      .run();
-  const bool changed = writer_->changes() > 0;
-  txn.commit();
-  return changed;
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    const int64_t now = now_ms();
+    writer_
+        ->prepare(
+            "UPDATE runs SET status = 'running', started_at = ?2, updated_at = ?2 "
+            "WHERE id = ?1 AND status = 'queued'")
+        .bind(1, id)
+        .bind(2, now)
+        .run();
+    const bool changed = writer_->changes() > 0;
+    txn.commit();
+    return changed;
+  });
 }
 
 bool Store::record_trial(const std::string& id, const TrialRecord& trial) {
-  std::lock_guard lock(write_mutex_);
-  Transaction txn(*writer_);
-  const int64_t now = now_ms();
-  writer_
-      ->prepare(
-          "UPDATE runs SET completed = completed + 1, updated_at = ?2 "
-          "WHERE id = ?1 AND status = 'running'")
-      .bind(1, id)
-      .bind(2, now)
-      .run();
-  if (writer_->changes() == 0) return false;  // rolled back by txn
-  writer_
-      ->prepare(
-          "INSERT INTO trials (run_seq, agent, agent_name, rep, ok, message, data, created_at) "
-          "SELECT seq, ?2, ?3, ?4, ?5, ?6, ?7, ?8 FROM runs WHERE id = ?1")
-      .bind(1, id)
-      .bind(2, trial.agent)
-      .bind(3, trial.agent_name)
-      .bind(4, trial.rep)
-      .bind(5, trial.ok ? 1 : 0)
-      .bind(6, trial.message)
-      .bind(7, trial.data)
-      .bind(8, now)
-      .run();
-  if (writer_->changes() != 1) return false;
-  txn.commit();
-  return true;
+  return write(Write::kGrowth, [&] {
+    Transaction txn(*writer_);
+    const int64_t now = now_ms();
+    writer_
+        ->prepare(
+            "UPDATE runs SET completed = completed + 1, updated_at = ?2 "
+            "WHERE id = ?1 AND status = 'running'")
+        .bind(1, id)
+        .bind(2, now)
+        .run();
+    if (writer_->changes() == 0) return false;  // rolled back by txn
+    writer_
+        ->prepare(
+            "INSERT INTO trials (run_seq, agent, agent_name, rep, ok, message, data, created_at) "
+            "SELECT seq, ?2, ?3, ?4, ?5, ?6, ?7, ?8 FROM runs WHERE id = ?1")
+        .bind(1, id)
+        .bind(2, trial.agent)
+        .bind(3, trial.agent_name)
+        .bind(4, trial.rep)
+        .bind(5, trial.ok ? 1 : 0)
+        .bind(6, trial.message)
+        .bind(7, trial.data)
+        .bind(8, now)
+        .run();
+    if (writer_->changes() != 1) return false;
+    txn.commit();
+    return true;
+  });
 }
 
 bool Store::finish_run(const std::string& id, const std::string& summary) {
-  std::lock_guard lock(write_mutex_);
-  Transaction txn(*writer_);
-  const int64_t now = now_ms();
-  writer_
-      ->prepare(
-          "UPDATE runs SET status = 'done', summary = ?2, finished_at = ?3, updated_at = ?3 "
-          "WHERE id = ?1 AND status = 'running'")
-      .bind(1, id)
-      .bind(2, summary)
-      .bind(3, now)
-      .run();
-  const bool changed = writer_->changes() > 0;
-  txn.commit();
-  return changed;
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    const int64_t now = now_ms();
+    writer_
+        ->prepare(
+            "UPDATE runs SET status = 'done', summary = ?2, finished_at = ?3, updated_at = ?3 "
+            "WHERE id = ?1 AND status = 'running'")
+        .bind(1, id)
+        .bind(2, summary)
+        .bind(3, now)
+        .run();
+    const bool changed = writer_->changes() > 0;
+    txn.commit();
+    return changed;
+  });
 }
 
 bool Store::fail_run(const std::string& id, const std::string& status, const std::string& reason,
                      const std::string& message) {
-  std::lock_guard lock(write_mutex_);
-  Transaction txn(*writer_);
-  const int64_t now = now_ms();
-  writer_
-      ->prepare(
-          "UPDATE runs SET status = ?2, reason = ?3, message = ?4, finished_at = ?5, "
-          "updated_at = ?5 WHERE id = ?1 AND status IN ('queued', 'running')")
-      .bind(1, id)
-      .bind(2, status)
-      .bind(3, reason)
-      .bind(4, message)
-      .bind(5, now)
-      .run();
-  const bool changed = writer_->changes() > 0;
-  txn.commit();
-  return changed;
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    const int64_t now = now_ms();
+    writer_
+        ->prepare(
+            "UPDATE runs SET status = ?2, reason = ?3, message = ?4, finished_at = ?5, "
+            "updated_at = ?5 WHERE id = ?1 AND status IN ('queued', 'running')")
+        .bind(1, id)
+        .bind(2, status)
+        .bind(3, reason)
+        .bind(4, message)
+        .bind(5, now)
+        .run();
+    const bool changed = writer_->changes() > 0;
+    txn.commit();
+    return changed;
+  });
 }
 
 bool Store::delete_run(const std::string& id) {
-  std::lock_guard lock(write_mutex_);
-  Transaction txn(*writer_);
-  writer_->prepare("DELETE FROM runs WHERE id = ?1").bind(1, id).run();
-  const bool changed = writer_->changes() > 0;
-  txn.commit();
-  return changed;
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    writer_->prepare("DELETE FROM runs WHERE id = ?1").bind(1, id).run();
+    const bool changed = writer_->changes() > 0;
+    txn.commit();
+    return changed;
+  });
 }
 
 int Store::mark_interrupted(const std::string& message) {
-  std::lock_guard lock(write_mutex_);
-  Transaction txn(*writer_);
-  const int64_t now = now_ms();
-  writer_
-      ->prepare(
-          "UPDATE runs SET status = 'failed', reason = 'interrupted', message = ?1, "
-          "finished_at = ?2, updated_at = ?2 WHERE status = 'running'")
-      .bind(1, message)
-      .bind(2, now)
-      .run();
-  const int n = writer_->changes();
-  txn.commit();
-  return n;
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    const int64_t now = now_ms();
+    writer_
+        ->prepare(
+            "UPDATE runs SET status = 'failed', reason = 'interrupted', message = ?1, "
+            "finished_at = ?2, updated_at = ?2 WHERE status = 'running'")
+        .bind(1, message)
+        .bind(2, now)
+        .run();
+    const int n = writer_->changes();
+    txn.commit();
+    return n;
+  });
 }
 
 namespace {

@@ -30,6 +30,21 @@ if [ "${1:-}" = "--ctest" ]; then
     echo "container smoke test skipped: set EFEPLAN_CONTAINER_TEST=1 (CI runs it)"
     exit 77
   fi
+  # What the machine must allow, told apart from a failure of the Dockerfile:
+  # root, mount namespaces (buildah's chroot isolation bind-mounts) and
+  # Debian's mirror (debootstrap).
+  if [ "$(id -u)" -ne 0 ]; then
+    echo "container smoke test skipped: needs root (debootstrap, buildah chroot isolation)"
+    exit 77
+  fi
+  if ! unshare --mount --fork true 2>/dev/null; then
+    echo "container smoke test skipped: this machine does not allow mount namespaces"
+    exit 77
+  fi
+  if ! curl -fsSI --max-time 20 "${EFEPLAN_DEBIAN_MIRROR:-http://deb.debian.org/debian}/dists/bookworm/Release" >/dev/null 2>&1; then
+    echo "container smoke test skipped: Debian's mirror does not answer"
+    exit 77
+  fi
 fi
 
 image=localhost/efeplan:test

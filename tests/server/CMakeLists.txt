@@ -13,7 +13,9 @@ if(TARGET efeplan-server)
     harness.cpp
     endpoints_test.cpp
     runs_test.cpp
-    robustness_test.cpp)
+    robustness_test.cpp
+    hostile_input_test.cpp
+    access_test.cpp)
   target_link_libraries(efeplan_server_integration_tests
     PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::HTTPLIB
             GTest::gtest_main Threads::Threads efeplan::warnings)
@@ -21,5 +23,19 @@ if(TARGET efeplan-server)
     EFEPLAN_SERVER_BINARY="$<TARGET_FILE:efeplan-server>")
   add_dependencies(efeplan_server_integration_tests efeplan-server)
   gtest_discover_tests(efeplan_server_integration_tests
+    PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
+endif()
+
+# The front door (server/src/front_door.cpp) over raw sockets: body limits,
+# slow heads, admission control, connection limit, header tricks.
+if(TARGET efeplan-server)
+  add_executable(efeplan_server_front_door_tests harness.cpp front_door_test.cpp)
+  target_link_libraries(efeplan_server_front_door_tests
+    PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::HTTPLIB
+            GTest::gtest_main Threads::Threads efeplan::warnings)
+  target_compile_definitions(efeplan_server_front_door_tests PRIVATE
+    EFEPLAN_SERVER_BINARY="$<TARGET_FILE:efeplan-server>")
+  add_dependencies(efeplan_server_front_door_tests efeplan-server)
+  gtest_discover_tests(efeplan_server_front_door_tests
     PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
 endif()

@@ -33,7 +33,10 @@ class Endpoints : public ::testing::Test {
     fs::create_directory_symlink(dir_->path(), web / "link-out");
     server_ =
         new ServerProcess(dir_->path(), {"--db", (dir_->path() / "db" / "efeplan.db").string(),
-                                         "--web-root", web.string(), "--max-body", "200000"});
+                                         "--web-root", web.string(), "--max-body", "200000",
+                                         // 32 plans at once below: all admitted, none refused
+                                         // (tests/server/front_door_test.cpp checks refusals).
+                                         "--max-queued", "64"});
     server_->start();
   }
   static void TearDownTestSuite() {

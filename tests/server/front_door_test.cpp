@@ -193,6 +193,19 @@ TEST(FrontDoor, BodiesOverTheLimitGet413WithAndWithoutContentLength) {
     EXPECT_LT(ms, 2000.0);
     EXPECT_TRUE(c.closed_by_server(std::chrono::milliseconds(3000)));
   }
+  // Declared too large and sent anyway, whole, before reading: the 413 is
+  // still there to read (the server drains instead of resetting).
+  for (int i = 0; i < 3; ++i) {
+    Raw c(server.port());
+    const std::string body(2 << 20, ' ');
+    const bool sent = c.send("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Length: " +
+                             std::to_string(body.size()) + "\r\n\r\n" + body);
+    const RawResponse r = c.response();
+    std::printf("[front door] 2 MiB body sent whole (send %s), then read: %d\n",
+                sent ? "completed" : "cut", r.status);
+    EXPECT_TRUE(sent);
+    EXPECT_EQ(r.status, 413);
+  }
   // Chunked: 32 MiB offered in 64 KiB chunks; the server stops reading at
   // the limit and answers.
   {
@@ -399,6 +412,14 @@ TEST(FrontDoor, HeaderTricksAreRefused) {
     EXPECT_EQ(r.status, 400);
     EXPECT_EQ(error_code(r), "invalid_header");
     EXPECT_EQ(r.head.find("stolen"), std::string::npos);
+  }
+  // Fields that must appear once.
+  for (const char* twice : {"Host: x\r\nHost: y\r\n",
+                            "Host: x\r\nAuthorization: Bearer sesame-0123456789\r\n"
+                            "authorization: Bearer sesame-0123456789\r\n"}) {
+    const RawResponse r = exchange(std::string("GET /v1/version HTTP/1.1\r\n") + twice + "\r\n");
+    EXPECT_EQ(r.status, 400) << twice;
+    EXPECT_EQ(error_code(r), "invalid_header") << twice;
   }
   // Request smuggling shapes.
   EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Length: 5\r\n"

@@ -125,16 +125,42 @@ int ServerProcess::stop(int sig, std::chrono::milliseconds limit) {
     kill9();
     return -1;
   }
+  const pid_t pid = pid_;
   pid_ = -1;
+  expect_no_sanitizer_report(pid);
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
 void ServerProcess::kill9() {
   if (pid_ <= 0) return;
-  ::kill(pid_, SIGKILL);
+  const pid_t pid = pid_;
   int status = 0;
-  waitpid(pid_, &status, 0);
+  if (waitpid(pid_, &status, WNOHANG) == pid_) {
+    // The server ended on its own while the test still held it: a crash, or
+    // a sanitizer that stopped it (abort_on_error, halt_on_error).
+    ADD_FAILURE() << "the server (pid " << pid << ") had exited before the test stopped it ("
+                  << (WIFSIGNALED(status) ? "signal " + std::to_string(WTERMSIG(status))
+                                          : "exit status " + std::to_string(WEXITSTATUS(status)))
+                  << "):\n"
+                  << stderr_text();
+  } else {
+    ::kill(pid_, SIGKILL);
+    waitpid(pid_, &status, 0);
+  }
   pid_ = -1;
+  expect_no_sanitizer_report(pid);
+}
+
+// In a sanitizer build (scripts/sanitize.sh) the server writes its reports of
+// memory errors, undefined behaviour, leaks and data races to stderr (unless
+// log_path sends them to files, which that script checks). A report fails the
+// test even when the server went on answering or still exited with 0.
+void ServerProcess::expect_no_sanitizer_report(pid_t pid) const {
+  static const std::regex report(R"((SUMMARY|ERROR|WARNING): [A-Za-z]*Sanitizer)");
+  const std::string text = stderr_text();
+  if (std::regex_search(text, report)) {
+    ADD_FAILURE() << "sanitizer report from the server (pid " << pid << "):\n" << text;
+  }
 }
 
 std::string ServerProcess::stdout_text() const { return read_file(out_); }

@@ -60,6 +60,8 @@ class ServerProcess {
   [[nodiscard]] httplib::Client client(const std::string& api_key = "") const;
 
  private:
+  void expect_no_sanitizer_report(pid_t pid) const;
+
   fs::path dir_;
   std::vector<std::string> args_;
   std::map<std::string, std::string> env_;

@@ -112,6 +112,7 @@ class FrontDoor {
     bool reading = false;        // part of a request has arrived
     bool head_done = false;      // the head is complete; waiting for the body
     bool eof = false;            // the client has closed its side
+    bool draining = false;       // answered and shut for writing; input is discarded
     std::size_t need = 0;        // bytes of buffer the request needs (head + body)
     std::chrono::steady_clock::time_point deadline;  // idle or head deadline
     std::chrono::steady_clock::time_point read_deadline;
@@ -137,6 +138,12 @@ class FrontDoor {
   void answer(Connection& c, int status, std::string_view code, std::string_view message,
               bool keep_open, std::string_view extra_headers = {});
   void close_connection(std::unique_ptr<Connection> c);
+  // After a response that ends the connection: shut it for writing and let
+  // the reactor read and drop what the client still sends, for a bounded
+  // time, before closing. Closing with unread input would reset the
+  // connection, and the client could lose the response (say a 413 while it
+  // is still sending its body).
+  void linger(std::unique_ptr<Connection> c);
   void wake_reactor() const;
 
   FrontDoorOptions options_;

@@ -13,12 +13,23 @@
 //   progress counter change together or not at all.
 // - busy_timeout so a second process (a test opening the file, the sqlite3
 //   shell) waits instead of failing at once.
+// - temp_store = MEMORY: SQLite's temporary files (sorts, statement
+//   journals) never touch a disk, so only the database, its -wal and its
+//   -shm need space, all in the database's folder.
+// - A full disk (SQLITE_FULL, or an I/O error with errno ENOSPC / EDQUOT) is
+//   a StoreError with disk_full(). A reserve file next to the database
+//   (<db>-reserve, Options::reserve_bytes) is given back to the file system
+//   at the first full-disk failure so that the small status changes (a run
+//   marked failed or done, start-up recovery) still commit; until the
+//   reserve can be allocated again, writes that add data (new runs, trials)
+//   are refused at once with disk_full(). Reads are never affected.
 //
 // The class is thread-safe: one writer connection behind a mutex, and a pool
 // of reader connections handed to one caller at a time. Every statement is a
 // prepared statement with bound parameters; no SQL leaves this class.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -36,16 +47,21 @@ class Connection;  // a SQLite connection with its prepared statements
 }  // namespace detail
 
 // A database error; busy() is true when the lock could not be taken within
-// the busy timeout (the server answers 503 then).
+// the busy timeout (the server answers 503 then); disk_full() when the disk
+// holding the database has no space left (the server answers 507).
 class StoreError : public std::runtime_error {
  public:
-  StoreError(const std::string& what, int sqlite_code)
-      : std::runtime_error(what), code_(sqlite_code) {}
+  StoreError(const std::string& what, int sqlite_code, int system_errno = 0)
+      : std::runtime_error(what), code_(sqlite_code), errno_(system_errno) {}
   [[nodiscard]] int sqlite_code() const { return code_; }
+  // The OS error behind an I/O error (0 when there was none).
+  [[nodiscard]] int system_errno() const { return errno_; }
   [[nodiscard]] bool busy() const;
+  [[nodiscard]] bool disk_full() const;
 
  private:
   int code_;
+  int errno_;
 };
 
 inline constexpr int kSchemaVersion = 1;
@@ -103,6 +119,9 @@ class Store {
  public:
   struct Options {
     int busy_timeout_ms = 5000;
+    // Size of <db>-reserve, the space kept back for status changes when the
+    // disk fills up; 0: no reserve file.
+    std::uintmax_t reserve_bytes = 256 * 1024;
   };
 
   // Opens (creating the file and its folder) and migrates the schema.
@@ -148,6 +167,9 @@ class Store {
   // --- health ---
   // true when a reader can run a query.
   [[nodiscard]] bool ping() const;
+  // true from a full-disk write failure until space is back (the reserve
+  // could be allocated again); writes that add data are refused meanwhile.
+  [[nodiscard]] bool disk_full() const { return disk_full_.load(); }
   // "ok" or the problems PRAGMA integrity_check reports.
   [[nodiscard]] std::string integrity_check() const;
   [[nodiscard]] int schema_version() const;
@@ -159,12 +181,28 @@ class Store {
   class Reader;  // RAII lease of a reader connection
   using Connection = detail::Connection;
 
+  // What a write does to the file's size: kGrowth adds rows (refused while
+  // the disk is full), kStatus changes a few fields (allowed to use the
+  // reserve).
+  enum class Write { kGrowth, kStatus };
+
   std::unique_ptr<Connection> open_connection(bool writer) const;
   void migrate();
   Reader reader() const;
+  // Runs `body` (which opens its own transaction) under the write lock with
+  // the full-disk rules above.
+  template <typename Body>
+  auto write(Write kind, Body&& body);
+  // Allocates the reserve file; false when the disk cannot hold it.
+  bool take_reserve();
+  // Gives the reserve's space back; false when there was none to give.
+  bool release_reserve();
 
   std::filesystem::path path_;
   Options options_;
+  std::filesystem::path reserve_path_;
+  bool reserve_held_ = false;  // guarded by write_mutex_
+  std::atomic<bool> disk_full_{false};
   mutable std::mutex write_mutex_;
   std::unique_ptr<Connection> writer_;
   mutable std::mutex pool_mutex_;

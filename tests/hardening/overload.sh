@@ -1,0 +1,107 @@
+#!/usr/bin/env bash
+# Overload of POST /v1/plan (the paper's first planning step) on the release
+# efeplan-server with its default admission limits, driven by wrk.
+#  1. Unloaded: a probe alone (one plan and one /healthz every 100 ms, curl)
+#     gives the unloaded latencies.
+#  2. Capacity: wrk back to back on as many connections as the server admits
+#     (--max-inflight + --max-queued): served requests a second.
+#  3. 2x and 10x: wrk paced (bench/wrk/plan_paced.lua) to offer about 2 and
+#     10 times that rate for OVERLOAD_SECONDS each, with the probe running.
+# Prints offered / served / refused rates, the refusals' Retry-After, the
+# probe's admitted-plan p50/p99, refused-plan p99 and /healthz p99, and the
+# server's state after. Fails if the server died, /healthz failed, a
+# refusal lacked Retry-After, or the admitted p99 exceeded twice the
+# unloaded p99.
+#
+# Usage: tests/hardening/overload.sh
+# Environment: OVERLOAD_SECONDS (60), CAPACITY_SECONDS (20), EFEPLAN_SERVER.
+# A scripted check (about three minutes), not part of CTest; wrk and the
+# server share this machine's cores, which the figures include.
+set -euo pipefail
+. "$(dirname "$0")/lib.sh"
+trap hd_cleanup EXIT
+command -v wrk >/dev/null || { hd_log "wrk is missing: scripts/bootstrap.sh --test installs it"; exit 1; }
+hd_build
+hd_start
+seconds="${OVERLOAD_SECONDS:-60}"
+cap_seconds="${CAPACITY_SECONDS:-20}"
+lua="$hd_root/bench/wrk/plan_paced.lua"
+body="$hd_tmp/plan.json"
+# The request body of bench/wrk/plan.lua, for the probe.
+awk '/^wrk.body = \[=\[/ {on = 1; next} /^\]=\]/ {on = 0} on' "$hd_root/bench/wrk/plan.lua" >"$body"
+inflight="$(sed -n 's/^  max-inflight *//p' "$hd_tmp/server.out")"
+queued="$(sed -n 's/^  max-queued *//p' "$hd_tmp/server.out")"
+admitted=$(( inflight + queued ))
+hd_log "server admits $inflight executing + $queued waiting compute requests"
+
+probe() {  # probe SECONDS TAG: plan and healthz probes side by side
+  hd_probe "$hd_base/v1/plan" "$1" 0.1 "$hd_tmp/plan_$2.txt" \
+    -X POST -H 'Content-Type: application/json' --data-binary "@$body" &
+  local p1=$!
+  hd_probe "$hd_base/healthz" "$1" 0.1 "$hd_tmp/healthz_$2.txt" &
+  local p2=$!
+  wait "$p1" "$p2"
+}
+stat_of() {  # stat_of FILE STATUS: "n p50 p99 max" of that status's latencies
+  awk -v s="$2" '$1 == s' "$1" >"$1.$2"
+  hd_percentiles "$1.$2" 2
+}
+served_rate() {  # from a wrk output with plan_paced.lua's lines
+  awk -v d="$2" '$1 == "status" && $2 == 200 { printf "%.0f", $3 / d }' "$1"
+}
+status_count() { awk -v s="$2" '$1 == "status" && $2 == s { print $3 }' "$1" | head -1; }
+
+# 1. Unloaded.
+probe 20 unloaded
+read -r _ _ base_p99 _ < <(stat_of "$hd_tmp/plan_unloaded.txt" 200)
+read -r _ _ base_h99 _ < <(stat_of "$hd_tmp/healthz_unloaded.txt" 200)
+hd_log "unloaded: plan p99 $base_p99 ms, /healthz p99 $base_h99 ms (probe, curl)"
+
+# 2. Capacity.
+PACE_MS=0 wrk -t2 -c"$admitted" -d"${cap_seconds}s" --latency -s "$lua" "$hd_base/v1/plan" \
+  >"$hd_tmp/wrk_capacity.txt"
+capacity="$(served_rate "$hd_tmp/wrk_capacity.txt" "$cap_seconds")"
+refused_cap="$(status_count "$hd_tmp/wrk_capacity.txt" 503)"
+hd_log "capacity: $capacity plans/s on $admitted connections (refused: ${refused_cap:-0})"
+[ "${capacity:-0}" -gt 0 ] || { hd_log "no capacity measured"; cat "$hd_tmp/wrk_capacity.txt" >&2; exit 1; }
+
+status=0
+printf '\n%-5s %-7s %-9s %-9s %-9s %-11s %-13s %-13s %-13s %-12s %s\n' load conns offered/s \
+  served/s refused/s retry_after admitted_p50 admitted_p99 refused_p99 healthz_p99 healthz_fail
+for factor in 2 10; do
+  target=$(( factor * capacity ))
+  if [ "$factor" -eq 2 ]; then conns=64; else conns=256; fi
+  # Each connection waits PACE_MS before each request: conns / (pace + ~1 ms) = target.
+  pace=$(( conns * 1000 / target ))
+  [ "$pace" -ge 1 ] || pace=1
+  PACE_MS="$pace" wrk -t2 -c"$conns" -d"${seconds}s" --timeout 10s -s "$lua" \
+    "$hd_base/v1/plan" >"$hd_tmp/wrk_$factor.txt" &
+  wrk_pid=$!
+  sleep 2
+  probe "$(( seconds - 4 ))" "x$factor"
+  wait "$wrk_pid" || true
+  total="$(awk '/requests in/ {print $1}' "$hd_tmp/wrk_$factor.txt")"
+  offered=$(( ${total:-0} / seconds ))
+  served="$(served_rate "$hd_tmp/wrk_$factor.txt" "$seconds")"
+  refused=$(( $(status_count "$hd_tmp/wrk_$factor.txt" 503 || echo 0) / seconds ))
+  retry="$(awk '$1 == "retry_after" {print $2}' "$hd_tmp/wrk_$factor.txt")"
+  read -r _ a50 a99 _ < <(stat_of "$hd_tmp/plan_x$factor.txt" 200)
+  read -r _ _ r99 _ < <(stat_of "$hd_tmp/plan_x$factor.txt" 503)
+  read -r _ _ h99 _ < <(stat_of "$hd_tmp/healthz_x$factor.txt" 200)
+  hfail="$(awk '$1 != 200' "$hd_tmp/healthz_x$factor.txt" | wc -l)"
+  printf '%-5s %-7s %-9s %-9s %-9s %-11s %-13s %-13s %-13s %-12s %s\n' "${factor}x" "$conns" \
+    "$offered" "$served" "$refused" "$retry" "$a50" "$a99" "$r99" "$h99" "$hfail"
+  grep -E '^status|^socket_errors' "$hd_tmp/wrk_$factor.txt" | sed 's/^/      wrk: /'
+  if ! kill -0 "$hd_pid" 2>/dev/null; then
+    hd_log "the server died at ${factor}x"; cat "$hd_tmp/server.err" >&2; exit 1
+  fi
+  [ "$hfail" -eq 0 ] || { hd_log "/healthz failed $hfail times at ${factor}x"; status=1; }
+  [ "$refused" -eq 0 ] || [ "$retry" = 1 ] || { hd_log "refusals without Retry-After: 1"; status=1; }
+  if [ "$a99" != "-" ] && awk -v a="$a99" -v b="$base_p99" 'BEGIN { exit !(a > 2 * b) }'; then
+    hd_log "admitted p99 $a99 ms is over twice the unloaded $base_p99 ms at ${factor}x"; status=1
+  fi
+done
+printf '\nunloaded plan p99 %s ms, /healthz p99 %s ms; capacity %s plans/s; RSS %s KiB after\n' \
+  "$base_p99" "$base_h99" "$capacity" "$(hd_rss_kib)"
+[ "$status" -eq 0 ] && hd_log "overload: PASS" || hd_log "overload: FAIL"
+exit "$status"
