@@ -101,6 +101,9 @@ run() {
   # detect_stack_use_after_return: stack frames outlive no pointer to them;
   # check_initialization_order/strict_init_order: static initialisers do not
   # read other translation units' globals.
+  # Timing bounds of the tests (the 50 ms JSON-bomb bound) are for optimised
+  # builds; ASan+UBSan and TSan run them several times slower.
+  export EFEPLAN_TEST_TIME_SCALE="${EFEPLAN_TEST_TIME_SCALE:-5}"
   export ASAN_OPTIONS="$common:detect_leaks=1:halt_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1"
   export UBSAN_OPTIONS="$common:print_stacktrace=1:halt_on_error=1:report_error_type=1"
   export TSAN_OPTIONS="$common:halt_on_error=1:second_deadlock_stack=1"

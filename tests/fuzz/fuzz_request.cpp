@@ -114,7 +114,9 @@ void check_error(const api::ApiError& e, Route r) {
   const json j = e.to_json();
   expect(j.is_object() && j.size() == 1 && j.contains("error"), "error JSON shape; " + where);
   const json& err = j.at("error");
-  expect(err.value("code", std::string()) == e.code(), "error JSON code; " + where);
+  expect(err.contains("code") && err.at("code").is_string() &&
+             err.at("code").get_ref<const std::string&>() == e.code(),
+         "error JSON code; " + where);
   expect(err.contains("message") && err.at("message").is_string() &&
              !err.at("message").get_ref<const std::string&>().empty(),
          "error JSON message; " + where);

@@ -441,8 +441,16 @@ TEST_F(HostileInput, BaseRequestsAreValid) {
   }
 }
 
+// The bound is 50 ms on an optimised build; sanitizer builds run
+// several times slower and set EFEPLAN_TEST_TIME_SCALE (scripts/sanitize.sh).
+double time_scale() {
+  const char* v = std::getenv("EFEPLAN_TEST_TIME_SCALE");
+  const double s = v != nullptr ? std::atof(v) : 1.0;
+  return s >= 1.0 ? s : 1.0;
+}
+
 TEST_F(HostileInput, JsonBombsAreRejectedQuicklyOnEveryRoute) {
-  constexpr double kLimitMs = 50.0;
+  const double kLimitMs = 50.0 * time_scale();
   int requests = 0;
   double worst_best = 0;
   std::string worst_name;
@@ -581,7 +589,7 @@ TEST_F(HostileInput, BodiesOverTheDefaultLimitGet413) {
     }
     std::printf("[hostile] 413 %-16s best %.2f ms, attempts:%s (declared %zu bytes, sent 64 KiB)\n",
                 route, best, all.c_str(), body.size());
-    EXPECT_LT(best, 50.0) << route;
+    EXPECT_LT(best, 50.0 * time_scale()) << route;
     // The whole body sent by a client library: whether the client gets to
     // read the 413 depends on the server draining what it refuses (reported,
     // not asserted: a client that sees the connection reset has been refused
