@@ -58,7 +58,7 @@ read -r _ _ base_h99 _ < <(stat_of "$hd_tmp/healthz_unloaded.txt" 200)
 hd_log "unloaded: plan p99 $base_p99 ms, /healthz p99 $base_h99 ms (probe, curl)"
 
 # 2. Capacity.
-PACE_MS=0 wrk -t2 -c"$admitted" -d"${cap_seconds}s" --latency -s "$lua" "$hd_base/v1/plan" \
+PACE_MS=0 nice -n 10 wrk -t2 -c"$admitted" -d"${cap_seconds}s" --latency -s "$lua" "$hd_base/v1/plan" \
   >"$hd_tmp/wrk_capacity.txt"
 capacity="$(served_rate "$hd_tmp/wrk_capacity.txt" "$cap_seconds")"
 refused_cap="$(status_count "$hd_tmp/wrk_capacity.txt" 503)"
@@ -74,7 +74,7 @@ for factor in 2 10; do
   # Each connection waits PACE_MS before each request: conns / (pace + ~1 ms) = target.
   pace=$(( conns * 1000 / target ))
   [ "$pace" -ge 1 ] || pace=1
-  PACE_MS="$pace" wrk -t2 -c"$conns" -d"${seconds}s" --timeout 10s -s "$lua" \
+  PACE_MS="$pace" nice -n 10 wrk -t2 -c"$conns" -d"${seconds}s" --timeout 10s -s "$lua" \
     "$hd_base/v1/plan" >"$hd_tmp/wrk_$factor.txt" &
   wrk_pid=$!
   sleep 2
