@@ -505,58 +505,17 @@ TEST_F(HostileInput, JsonBombsAreRejectedQuicklyOnEveryRoute) {
 // declared length without waiting for the rest.
 Timed declared_too_large(int port, const std::string& path, const std::string& body,
                          std::size_t sent) {
-  Timed out;
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  if (fd < 0) {
-    out.error = "socket";
-    return out;
-  }
-  timeval tv{10, 0};
-  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  const auto t0 = Clock::now();
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    out.error = "connect";
-    return out;
-  }
   const std::string text = "POST " + path +
                            " HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                            "Content-Length: " +
                            std::to_string(body.size()) + "\r\n\r\n" + body.substr(0, sent);
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::send(fd, text.data() + done, text.size() - done, MSG_NOSIGNAL);
-    if (n <= 0) break;
-    done += static_cast<std::size_t>(n);
-  }
-  std::string data;
-  char buf[4096];
-  for (;;) {
-    const auto head_end = data.find("\r\n\r\n");
-    if (head_end != std::string::npos) {
-      static const std::regex length_re("\r\nContent-Length: *([0-9]+)", std::regex::icase);
-      std::smatch m;
-      const std::string head = data.substr(0, head_end);
-      if (std::regex_search(head, m, length_re) &&
-          data.size() >= head_end + 4 + std::stoul(m[1].str())) {
-        break;
-      }
-    }
-    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-    if (n <= 0) break;
-    data.append(buf, static_cast<std::size_t>(n));
-  }
+  const auto t0 = Clock::now();
+  const RawResponse r = raw_request(port, text);
+  Timed out;
   out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-  ::close(fd);
-  if (data.rfind("HTTP/1.", 0) == 0 && data.size() > 12) out.status = std::stoi(data.substr(9, 3));
-  const auto split = data.find("\r\n\r\n");
-  if (split != std::string::npos) out.body = data.substr(split + 4);
-  if (out.status == 0) out.error = "no response (" + std::to_string(data.size()) + " bytes read)";
+  out.status = r.status;
+  out.body = r.body;
+  if (out.status == 0) out.error = "no response";
   return out;
 }
 
