@@ -336,17 +336,10 @@ FrontDoor::Head FrontDoor::examine(Connection& c) {
         break;
       }
     }
-    if (end == std::string::npos) {
-      if (c.buffer.size() > options_.max_head) {
-        answer(c, 431, "header_too_large",
-               "the request line and headers are over " + std::to_string(options_.max_head) +
-                   " bytes",
-               false);
-        return Head::kClose;
-      }
+    if (end == std::string::npos && c.buffer.size() <= options_.max_head) {
       return Head::kIncomplete;
     }
-    if (end > options_.max_head) {
+    if (end == std::string::npos || end > options_.max_head) {
       answer(c, 431, "header_too_large",
              "the request line and headers are over " + std::to_string(options_.max_head) + " bytes",
              false);
@@ -500,15 +493,7 @@ void FrontDoor::dispatch(std::unique_ptr<Connection> c) {
         linger(std::move(c));
         return;
       }
-      c->buffer.erase(0, c->region);
-      c->region = 0;
-      c->need = 0;
-      c->head_done = false;
-      c->reading = false;
-      c->compute = false;
-      ++c->served;
-      c->deadline = Clock::now() + options_.keep_alive_timeout;
-      to_reactor(std::move(c));
+      next_request(std::move(c));
       return;
     }
     compute_.push_back(std::move(c));
@@ -567,21 +552,25 @@ void FrontDoor::worker_loop() {
       linger(std::move(c));
       continue;
     }
-    // The request's bytes are gone, read or not (a request refused before its
-    // body was read); what follows is the next request.
-    c->buffer.erase(0, std::min(c->buffer.size(), std::max(c->consumed, c->region)));
-    c->method.clear();
-    c->path.clear();
-    c->consumed = 0;
-    c->region = 0;
-    c->need = 0;
-    c->head_done = false;
-    c->reading = false;
-    c->compute = false;
-    ++c->served;
-    c->deadline = Clock::now() + options_.keep_alive_timeout;
-    to_reactor(std::move(c));
+    next_request(std::move(c));
   }
+}
+
+void FrontDoor::next_request(std::unique_ptr<Connection> c) {
+  // The request's bytes are gone, read or not (a request refused before its
+  // body was read); what follows is the next request.
+  c->buffer.erase(0, std::min(c->buffer.size(), std::max(c->consumed, c->region)));
+  c->method.clear();
+  c->path.clear();
+  c->consumed = 0;
+  c->region = 0;
+  c->need = 0;
+  c->head_done = false;
+  c->reading = false;
+  c->compute = false;
+  ++c->served;
+  c->deadline = Clock::now() + options_.keep_alive_timeout;
+  to_reactor(std::move(c));
 }
 
 void FrontDoor::reactor_loop() {

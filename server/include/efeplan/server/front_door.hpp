@@ -138,6 +138,9 @@ class FrontDoor {
   void answer(Connection& c, int status, std::string_view code, std::string_view message,
               bool keep_open, std::string_view extra_headers = {});
   void close_connection(std::unique_ptr<Connection> c);
+  // A request is answered and the connection stays open: drop its bytes,
+  // reset the per-request state and give the connection back to the reactor.
+  void next_request(std::unique_ptr<Connection> c);
   // After a response that ends the connection: shut it for writing and let
   // the reactor read and drop what the client still sends, for a bounded
   // time, before closing. Closing with unread input would reset the
