@@ -141,12 +141,37 @@ std::set<std::string> check_file_after_kill(const fs::path& db,
   return running;
 }
 
+// Polls the runs in flight (every 2 ms, up to `limit`) until one is running
+// with at least one and at most a third of its trials stored.
+bool wait_for_early_progress(const ServerProcess& server, std::map<std::string, TrackedRun>& runs,
+                             std::chrono::milliseconds limit) {
+  const auto deadline = Clock::now() + limit;
+  while (Clock::now() < deadline) {
+    int active = 0;
+    for (auto& [id, t] : runs) {
+      if (finished_status(t.status)) continue;
+      const auto r = get(server, "/v1/runs/" + id);
+      if (!r || r->status != 200) return false;
+      t.status = r->body.value("status", std::string());
+      if (finished_status(t.status)) continue;
+      ++active;
+      const int completed = r->body["progress"].value("completed", 0);
+      const int total = r->body["progress"].value("total", 0);
+      if (t.status == "running" && completed >= 1 && 3 * completed <= total) return true;
+    }
+    if (active == 0) return false;
+    std::this_thread::sleep_for(2ms);
+  }
+  return false;
+}
+
 TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
   const uint32_t seed = loop_seed();
   std::printf("crash loop: seed %u (EFEPLAN_CRASH_SEED=%u repeats the kill moments)\n", seed, seed);
   std::fflush(stdout);  // before the harness forks
   std::mt19937 rng(seed);
   std::uniform_int_distribution<int> wait_ms(0, 2500);
+  std::uniform_int_distribution<int> jitter_ms(0, 20);
   const std::vector<Variant> vs = variants();
 
   TempDir dir;
@@ -160,6 +185,8 @@ TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
   std::map<std::string, TrackedRun> runs;
   int submitted = 0;
   int kills_with_running = 0;
+  int targeted_kills = 0;
+  int targeted_hits = 0;
   int interrupted = 0;
   int resumed_queued = 0;
   int acked_checked = 0;
@@ -183,11 +210,22 @@ TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
       ++submitted;
     }
 
-    // The random moment of the kill (not a synchronisation: any moment will
-    // do, and a kill right after a submission is one of the cases).
-    const int wait = wait_ms(rng);
-    std::this_thread::sleep_for(std::chrono::milliseconds(wait));
-    kill_after_ms.push_back(wait);
+    // Even kills fall at a random moment: any moment will do, a kill right
+    // after a submission included. Odd kills first wait (a bounded poll) for
+    // a run that has stored its first trials but at most a third of them,
+    // then fall 0-20 ms later, so that the loop cuts runs short however fast
+    // the machine plans.
+    const auto t_wait = Clock::now();
+    const bool targeted = k % 2 == 1;
+    if (targeted) {
+      ++targeted_kills;
+      EXPECT_TRUE(wait_for_early_progress(server, runs, 20s))
+          << "kill " << k + 1 << ": no run was caught early in its trials";
+      std::this_thread::sleep_for(std::chrono::milliseconds(jitter_ms(rng)));
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(wait_ms(rng)));
+    }
+    kill_after_ms.push_back(ms_between(t_wait, Clock::now()));
 
     // What the API acknowledges as stored, just before the kill.
     const auto t_snapshot = Clock::now();
@@ -218,6 +256,7 @@ TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
     const std::set<std::string> cut_short =
         check_file_after_kill(db, runs, vs, at_risk, trials_inspected);
     if (!cut_short.empty()) ++kills_with_running;
+    if (!cut_short.empty() && targeted) ++targeted_hits;
 
     const auto t0 = Clock::now();
     file_check_ms += ms_between(t_killed, t0);
@@ -328,6 +367,7 @@ TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
   EXPECT_EQ(final_verdict, "ok");
 
   // The loop really cut runs short, and really had repetitions to lose.
+  EXPECT_EQ(targeted_hits, targeted_kills) << "a kill aimed at a running run missed it";
   EXPECT_GE(kills_with_running, kKills / 2);
   EXPECT_GE(interrupted, kKills / 2);
   EXPECT_GE(acked_total, 100);
@@ -343,7 +383,7 @@ TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
   for (const auto& [v, n] : integrity) verdicts += " \"" + v + "\" x" + std::to_string(n);
   std::printf(
       "crash loop: %d kills in %.1f s (kill %.0f..%.0f ms after the last submission, median "
-      "%.0f); %d hit a running run\n"
+      "%.0f); %d hit a running run, %d of the %d aimed at one\n"
       "crash loop: integrity_check after each kill:%s; final: \"%s\"\n"
       "crash loop: restart to /healthz 200: min %.0f ms, median %.0f ms, max %.0f ms\n"
       "crash loop: %d runs submitted, %d interrupted by a kill (reported failed/interrupted), "
@@ -354,10 +394,10 @@ TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
       "seeds\n"
       "crash loop: loop time in API snapshots %.1f s, file checks %.1f s, checks after restart "
       "%.1f s\n",
-      kKills, loop_s, ks.min, ks.max, ks.median, kills_with_running, verdicts.c_str(),
-      final_verdict.c_str(), rs.min, rs.median, rs.max, submitted, interrupted, resumed_queued,
-      done, failed, acked_checked, acked_total, trials_inspected, reproduced, summaries_compared,
-      snapshot_ms / 1000, file_check_ms / 1000, verify_ms / 1000);
+      kKills, loop_s, ks.min, ks.max, ks.median, kills_with_running, targeted_hits, targeted_kills,
+      verdicts.c_str(), final_verdict.c_str(), rs.min, rs.median, rs.max, submitted, interrupted,
+      resumed_queued, done, failed, acked_checked, acked_total, trials_inspected, reproduced,
+      summaries_compared, snapshot_ms / 1000, file_check_ms / 1000, verify_ms / 1000);
 }
 
 }  // namespace
