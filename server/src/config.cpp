@@ -6,8 +6,10 @@
 #include <filesystem>
 #include <limits>
 #include <sstream>
-#include <thread>
 #include <system_error>
+#include <thread>
+
+#include <sched.h>
 
 #ifndef EFEPLAN_SOURCE_WEB_ROOT
 #define EFEPLAN_SOURCE_WEB_ROOT "web"
@@ -59,7 +61,7 @@ const std::vector<Option>& options() {
        }},
       {"max-inflight", "EFEPLAN_MAX_INFLIGHT", Kind::kInt, 0, 1024,
        "compute requests (POST filter, efe, plan, landscape, runs) executing at once; "
-       "0: one per CPU (default 0)",
+       "0: one per CPU the affinity mask allows (default 0)",
        [](Config& c, const std::string&, long long v) { c.max_inflight = static_cast<int>(v); }},
       {"max-queued", "EFEPLAN_MAX_QUEUED", Kind::kInt, 0, 100000,
        "compute requests that may wait for --max-inflight; beyond, 503 with Retry-After "
@@ -226,7 +228,7 @@ ParseResult parse_config(const std::vector<std::string>& args,
   }
   if (c.web_root.empty()) c.web_root = default_web_root();
   if (c.max_inflight == 0) {
-    c.max_inflight = static_cast<int>(std::max(1U, std::thread::hardware_concurrency()));
+    c.max_inflight = usable_cpus();
   }
   if (c.max_queued < 0) c.max_queued = c.max_inflight;
   if (c.db.empty()) {
@@ -263,6 +265,18 @@ std::string describe(const Config& c) {
       << "  shutdown-timeout-ms " << c.shutdown_timeout_ms << "\n"
       << "  access-log      " << (c.access_log ? "on" : "off") << "\n";
   return out.str();
+}
+
+int usable_cpus() {
+  // The CPUs this process may run on: a cpuset (taskset, docker
+  // --cpuset-cpus) limits them below the machine's count.
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) {
+    const int n = CPU_COUNT(&set);
+    if (n > 0) return n;
+  }
+  return static_cast<int>(std::max(1U, std::thread::hardware_concurrency()));
 }
 
 std::string default_web_root() {

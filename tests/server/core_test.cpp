@@ -1,5 +1,6 @@
 // Static file resolution, configuration and metrics rendering.
 #include <gtest/gtest.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -128,6 +129,33 @@ TEST(Config, DefaultsEnvironmentAndFlags) {
   EXPECT_FALSE(r.config->access_log);
   // The key is never printed.
   EXPECT_EQ(efeplan::server::describe(*r.config).find("k\n"), std::string::npos);
+}
+
+// The default --max-inflight is the CPUs the affinity mask allows, so a
+// server started under taskset or in a cpuset container admits one compute
+// request per CPU it may really use.
+TEST(Config, MaxInflightFollowsTheAffinityMask) {
+  auto no_env = [](const char*) -> std::optional<std::string> { return std::nullopt; };
+  cpu_set_t before;
+  ASSERT_EQ(sched_getaffinity(0, sizeof(before), &before), 0);
+  const int allowed = CPU_COUNT(&before);
+  auto r = parse_config({}, no_env);
+  ASSERT_TRUE(r.config);
+  EXPECT_EQ(r.config->max_inflight, allowed);
+  EXPECT_EQ(r.config->max_queued, allowed);
+
+  int first = 0;
+  while (!CPU_ISSET(first, &before)) ++first;
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(first, &one);
+  ASSERT_EQ(sched_setaffinity(0, sizeof(one), &one), 0);
+  r = parse_config({}, no_env);
+  ASSERT_EQ(sched_setaffinity(0, sizeof(before), &before), 0);
+  ASSERT_TRUE(r.config);
+  EXPECT_EQ(r.config->max_inflight, 1);
+  EXPECT_EQ(r.config->max_queued, 1);
+  EXPECT_EQ(efeplan::server::usable_cpus(), allowed);
 }
 
 TEST(Config, RejectsBadValues) {

@@ -57,4 +57,8 @@ std::string describe(const Config& config);
 // else the web/ folder of the source tree this binary was built from.
 std::string default_web_root();
 
+// The CPUs the process's affinity mask allows (at least 1): the default of
+// --max-inflight.
+int usable_cpus();
+
 }  // namespace efeplan::server
