@@ -371,11 +371,18 @@ TEST(FrontDoor, ConnectionsBeyondTheLimitGet503) {
   TempDir dir;
   ServerProcess server(dir.path(), {"--max-connections", "3"});
   server.start();
+  // The harness's own /healthz connection closes as start() returns; until
+  // the reactor has seen that close it still counts, so a held connection
+  // that meets the limit is retried (bounded) rather than taken as a failure.
   std::vector<std::unique_ptr<Raw>> held;
   for (int i = 0; i < 3; ++i) {
-    held.push_back(std::make_unique<Raw>(server.port()));
-    ASSERT_TRUE(held.back()->send("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));
-    ASSERT_EQ(held.back()->response().status, 200);  // kept alive
+    ASSERT_TRUE(eventually([&] {
+      auto c = std::make_unique<Raw>(server.port());
+      if (!c->send("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")) return false;
+      if (c->response().status != 200) return false;  // kept alive
+      held.push_back(std::move(c));
+      return true;
+    }, std::chrono::milliseconds(10000))) << "held connection " << i + 1;
   }
   Raw extra(server.port());
   const RawResponse r = extra.response(std::chrono::milliseconds(5000));
