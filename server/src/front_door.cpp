@@ -471,37 +471,46 @@ FrontDoor::Head FrontDoor::examine(Connection& c) {
 
 // ---------------------------------------------------------------- threads
 
-void FrontDoor::dispatch(std::unique_ptr<Connection> c) {
+std::unique_ptr<FrontDoor::Connection> FrontDoor::dispatch(std::unique_ptr<Connection> c) {
   c->queued_at = Clock::now();
   std::unique_lock lock(ready_mutex_);
   if (workers_stop_) {
     lock.unlock();
+    ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
     close_connection(std::move(c));
-    return;
+    return nullptr;
   }
-  if (c->compute) {
-    const int admitted = compute_running_ + static_cast<int>(compute_.size());
-    if (admitted >= options_.max_inflight + options_.max_queued) {
-      lock.unlock();
-      // Refused before any parsing: the body, already in memory, is skipped.
-      answer(*c, 503, "overloaded",
-             "the server is at its limit of " +
-                 std::to_string(options_.max_inflight + options_.max_queued) +
-                 " compute requests; retry later",
-             c->whole && !c->eof, "Retry-After: 1\r\n");
-      if (!c->whole || c->eof) {
-        linger(std::move(c));
-        return;
-      }
-      next_request(std::move(c));
-      return;
+  const bool full = c->compute && compute_running_ + static_cast<int>(compute_.size()) >=
+                                      options_.max_inflight + options_.max_queued;
+  lock.unlock();
+  if (full) {
+    // Refused before any parsing: the body, already in memory, is skipped.
+    // A connection kept open stays where it is, watched by the reactor.
+    answer(*c, 503, "overloaded",
+           "the server is at its limit of " +
+               std::to_string(options_.max_inflight + options_.max_queued) +
+               " compute requests; retry later",
+           c->whole && !c->eof, "Retry-After: 1\r\n");
+    if (!c->whole || c->eof) {
+      ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
+      linger(std::move(c));
+      return nullptr;
     }
+    reset_for_next(*c);
+    return c;
+  }
+  // Only the reactor adds requests and workers only take them, so a request
+  // found admissible above still is.
+  ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
+  lock.lock();
+  if (c->compute) {
     compute_.push_back(std::move(c));
   } else {
     light_.push_back(std::move(c));
   }
   lock.unlock();
   ready_cv_.notify_one();
+  return nullptr;
 }
 
 void FrontDoor::worker_loop() {
@@ -556,20 +565,24 @@ void FrontDoor::worker_loop() {
   }
 }
 
-void FrontDoor::next_request(std::unique_ptr<Connection> c) {
+void FrontDoor::reset_for_next(Connection& c) const {
   // The request's bytes are gone, read or not (a request refused before its
   // body was read); what follows is the next request.
-  c->buffer.erase(0, std::min(c->buffer.size(), std::max(c->consumed, c->region)));
-  c->method.clear();
-  c->path.clear();
-  c->consumed = 0;
-  c->region = 0;
-  c->need = 0;
-  c->head_done = false;
-  c->reading = false;
-  c->compute = false;
-  ++c->served;
-  c->deadline = Clock::now() + options_.keep_alive_timeout;
+  c.buffer.erase(0, std::min(c.buffer.size(), std::max(c.consumed, c.region)));
+  c.method.clear();
+  c.path.clear();
+  c.consumed = 0;
+  c.region = 0;
+  c.need = 0;
+  c.head_done = false;
+  c.reading = false;
+  c.compute = false;
+  ++c.served;
+  c.deadline = Clock::now() + options_.keep_alive_timeout;
+}
+
+void FrontDoor::next_request(std::unique_ptr<Connection> c) {
+  reset_for_next(*c);
   to_reactor(std::move(c));
 }
 
@@ -581,15 +594,17 @@ void FrontDoor::reactor_loop() {
 
   // Examines a connection's bytes; hands it to a worker, keeps it, or closes it.
   auto advance = [&](std::unique_ptr<Connection> c) -> std::unique_ptr<Connection> {
-    const Head h = examine(*c);
+    Head h = examine(*c);
+    // A request refused for overload leaves the connection here; pipelined
+    // requests behind it are examined at once.
+    while (h == Head::kReady) {
+      c = dispatch(std::move(c));
+      if (!c) return nullptr;
+      h = c->buffer.empty() ? Head::kIncomplete : examine(*c);
+    }
     if (h == Head::kClose) {  // answered with an error: the client may still be sending
       ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
       linger(std::move(c));
-      return nullptr;
-    }
-    if (h == Head::kReady) {
-      ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
-      dispatch(std::move(c));
       return nullptr;
     }
     if (c->eof) {  // the client left before sending a whole request

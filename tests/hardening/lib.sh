@@ -10,6 +10,9 @@ hd_bin="${EFEPLAN_SERVER:-$hd_root/build/release/server/efeplan-server}"
 hd_tmp="$(mktemp -d /tmp/efeplan-hardening.XXXXXX)"
 hd_pid=""
 hd_port=""
+hd_host="127.0.0.1"  # the address the server listens on (hd_start)
+hd_wrap=()           # a command the server runs under, e.g. (taskset -c 0)
+hd_client=()         # a command the probe's curl runs under (hd_probe)
 
 hd_log() { printf '%s %s\n' "$(date +%H:%M:%S)" "$*" >&2; }
 
@@ -30,21 +33,22 @@ hd_build() {
   fi
 }
 
-# hd_start [flags...]: starts the server; sets hd_pid, hd_port, hd_base.
+# hd_start [flags...]: starts the server (under hd_wrap, on hd_host); sets
+# hd_pid, hd_port, hd_base.
 hd_start() {
   mkdir -p "$hd_tmp/web"
   printf '<!doctype html><title>efeplan</title>\n' >"$hd_tmp/web/index.html"
-  "$hd_bin" --host 127.0.0.1 --port 0 --db "$hd_tmp/hardening.db" --web-root "$hd_tmp/web" \
+  "${hd_wrap[@]}" "$hd_bin" --host "$hd_host" --port 0 --db "$hd_tmp/hardening.db" --web-root "$hd_tmp/web" \
     --no-access-log "$@" >"$hd_tmp/server.out" 2>"$hd_tmp/server.err" &
   hd_pid=$!
   for _ in $(seq 300); do
-    hd_port="$(sed -n 's|^listening on http://127\.0\.0\.1:\([0-9]*\)$|\1|p' "$hd_tmp/server.out")"
+    hd_port="$(sed -n "s|^listening on http://${hd_host//./\\.}:\([0-9]*\)\$|\1|p" "$hd_tmp/server.out")"
     [ -n "$hd_port" ] && break
     kill -0 "$hd_pid" 2>/dev/null || { cat "$hd_tmp/server.err" >&2; return 1; }
     sleep 0.1
   done
   [ -n "$hd_port" ] || { hd_log "the server printed no port"; return 1; }
-  hd_base="http://127.0.0.1:$hd_port"
+  hd_base="http://$hd_host:$hd_port"
   for _ in $(seq 100); do curl -fsS "$hd_base/healthz" >/dev/null 2>&1 && return 0; sleep 0.1; done
   hd_log "the server does not answer /healthz"
   return 1
@@ -73,7 +77,7 @@ hd_probe() {
   local end=$(( $(date +%s) + seconds ))
   : >"$out"
   while [ "$(date +%s)" -lt "$end" ]; do
-    curl -s -o /dev/null --max-time 10 -w '%{http_code} %{time_total}\n' "$@" "$url" |
+    "${hd_client[@]}" curl -s -o /dev/null --max-time 10 -w '%{http_code} %{time_total}\n' "$@" "$url" |
       awk '{printf "%s %.3f\n", $1, $2 * 1000}' >>"$out" || echo "000 10000" >>"$out"
     sleep "$interval"
   done

@@ -10,17 +10,74 @@
 # Prints offered / served / refused rates, the refusals' Retry-After, the
 # probe's admitted-plan p50/p99, refused-plan p99 and /healthz p99, and the
 # server's state after. Fails if the server died, /healthz failed, a
-# refusal lacked Retry-After, or the admitted p99 exceeded twice the
-# unloaded p99.
+# refusal lacked Retry-After, the admitted p99 exceeded twice the unloaded
+# p99, or wrk offered less than 1.5x (resp. 7x) the capacity, so that a
+# load generator too weak for the test cannot pass it.
+#
+# Where the load comes from (OVERLOAD_ISOLATION):
+#   split   the load generator and the probe act as a second host: they run
+#           in their own network namespace, reaching the server over a veth
+#           pair, on their own CPUs (taskset), while the server keeps the
+#           other half of the machine's CPUs (its default --max-inflight
+#           follows its affinity mask). Needs root, iproute2 and >= 2 CPUs.
+#   shared  wrk (niced) and the probe share the server's CPUs over loopback:
+#           the figures then include the generator's CPU use.
+#   auto    (default) split where possible, else shared.
 #
 # Usage: tests/hardening/overload.sh
-# Environment: OVERLOAD_SECONDS (60), CAPACITY_SECONDS (20), EFEPLAN_SERVER.
-# A scripted check (about three minutes), not part of CTest; wrk and the
-# server share this machine's cores, which the figures include.
+# Environment: OVERLOAD_SECONDS (60), CAPACITY_SECONDS (20),
+#   OVERLOAD_ISOLATION (auto), EFEPLAN_SERVER.
+# A scripted check (about three minutes), not part of CTest.
 set -euo pipefail
 . "$(dirname "$0")/lib.sh"
-trap hd_cleanup EXIT
 command -v wrk >/dev/null || { hd_log "wrk is missing: scripts/bootstrap.sh --test installs it"; exit 1; }
+
+isolation="${OVERLOAD_ISOLATION:-auto}"
+ns="efeplan-lg-$$"
+cleanup() {
+  hd_cleanup
+  [ "$isolation" = split ] && ip netns del "$ns" 2>/dev/null
+  return 0
+}
+trap cleanup EXIT
+split_possible() {
+  [ "$(id -u)" -eq 0 ] && [ "$(nproc)" -ge 2 ] && command -v ip >/dev/null &&
+    command -v taskset >/dev/null
+}
+case "$isolation" in
+  auto) if split_possible; then isolation=split; else isolation=shared; fi ;;
+  split) split_possible || { hd_log "split needs root, iproute2, taskset and 2 CPUs"; exit 1; } ;;
+  shared) ;;
+  *) hd_log "OVERLOAD_ISOLATION must be split, shared or auto"; exit 2 ;;
+esac
+
+client=()         # what wrk runs under
+wrk_threads=2
+if [ "$isolation" = split ]; then
+  cpus="$(nproc)"
+  half=$(( cpus / 2 ))
+  server_cpus="0-$(( half - 1 ))"
+  client_cpus="$half-$(( cpus - 1 ))"
+  octet=$(( $$ % 200 + 20 ))
+  host_if="efh$$"
+  ns_if="efg$$"
+  ip netns add "$ns"
+  ip link add "$host_if" type veth peer name "$ns_if"
+  ip link set "$ns_if" netns "$ns"
+  ip addr add "10.213.$octet.1/30" dev "$host_if"
+  ip link set "$host_if" up
+  ip netns exec "$ns" ip addr add "10.213.$octet.2/30" dev "$ns_if"
+  ip netns exec "$ns" ip link set "$ns_if" up
+  ip netns exec "$ns" ip link set lo up
+  hd_host="10.213.$octet.1"
+  hd_wrap=(taskset -c "$server_cpus")
+  client=(ip netns exec "$ns" taskset -c "$client_cpus")
+  hd_client=("${client[@]}")
+  wrk_threads=$(( cpus - half ))
+  hd_log "split: server on CPUs $server_cpus at $hd_host; wrk and the probe on CPUs $client_cpus in netns $ns over a veth pair"
+else
+  hd_log "shared: wrk (nice 10), the probe and the server share all CPUs over loopback"
+fi
 hd_build
 hd_start
 seconds="${OVERLOAD_SECONDS:-60}"
@@ -58,7 +115,7 @@ read -r _ _ base_h99 _ < <(stat_of "$hd_tmp/healthz_unloaded.txt" 200)
 hd_log "unloaded: plan p99 $base_p99 ms, /healthz p99 $base_h99 ms (probe, curl)"
 
 # 2. Capacity.
-PACE_MS=0 nice -n 10 wrk -t2 -c"$admitted" -d"${cap_seconds}s" --latency -s "$lua" "$hd_base/v1/plan" \
+PACE_MS=0 "${client[@]}" nice -n 10 wrk -t"$wrk_threads" -c"$admitted" -d"${cap_seconds}s" --latency -s "$lua" "$hd_base/v1/plan" \
   >"$hd_tmp/wrk_capacity.txt"
 capacity="$(served_rate "$hd_tmp/wrk_capacity.txt" "$cap_seconds")"
 refused_cap="$(status_count "$hd_tmp/wrk_capacity.txt" 503)"
@@ -74,7 +131,7 @@ for factor in 2 10; do
   # Each connection waits PACE_MS before each request: conns / (pace + ~1 ms) = target.
   pace=$(( conns * 1000 / target ))
   [ "$pace" -ge 1 ] || pace=1
-  PACE_MS="$pace" nice -n 10 wrk -t2 -c"$conns" -d"${seconds}s" --timeout 10s -s "$lua" \
+  PACE_MS="$pace" "${client[@]}" nice -n 10 wrk -t"$wrk_threads" -c"$conns" -d"${seconds}s" --timeout 10s -s "$lua" \
     "$hd_base/v1/plan" >"$hd_tmp/wrk_$factor.txt" &
   wrk_pid=$!
   sleep 2
@@ -97,11 +154,15 @@ for factor in 2 10; do
   fi
   [ "$hfail" -eq 0 ] || { hd_log "/healthz failed $hfail times at ${factor}x"; status=1; }
   [ "$refused" -eq 0 ] || [ "$retry" = 1 ] || { hd_log "refusals without Retry-After: 1"; status=1; }
+  need=$(( factor == 2 ? 15 : 70 ))  # offered/capacity in tenths: 1.5x, 7x
+  if [ $(( offered * 10 )) -lt $(( need * capacity )) ]; then
+    hd_log "wrk offered only $offered/s, under $need/10 of the capacity at ${factor}x"; status=1
+  fi
   if [ "$a99" != "-" ] && awk -v a="$a99" -v b="$base_p99" 'BEGIN { exit !(a > 2 * b) }'; then
     hd_log "admitted p99 $a99 ms is over twice the unloaded $base_p99 ms at ${factor}x"; status=1
   fi
 done
-printf '\nunloaded plan p99 %s ms, /healthz p99 %s ms; capacity %s plans/s; RSS %s KiB after\n' \
-  "$base_p99" "$base_h99" "$capacity" "$(hd_rss_kib)"
+printf '\n%s: unloaded plan p99 %s ms, /healthz p99 %s ms; capacity %s plans/s; RSS %s KiB after\n' \
+  "$isolation" "$base_p99" "$base_h99" "$capacity" "$(hd_rss_kib)"
 [ "$status" -eq 0 ] && hd_log "overload: PASS" || hd_log "overload: FAIL"
 exit "$status"

@@ -87,13 +87,15 @@ class Raw {
     return data_;
   }
 
-  // The next `count` whole responses (head + Content-Length body).
+  // The next `count` whole responses (head + Content-Length body); they are
+  // consumed, and the next call reads the responses after them.
   std::vector<RawResponse> responses(std::size_t count, std::chrono::milliseconds limit) {
     std::vector<RawResponse> out;
+    std::size_t end = taken_;
     read_until(
         [&](const std::string& d) {
           out.clear();
-          std::size_t pos = 0;
+          std::size_t pos = taken_;
           while (out.size() < count) {
             const auto head_end = d.find("\r\n\r\n", pos);
             if (head_end == std::string::npos) return false;
@@ -110,9 +112,11 @@ class Raw {
             if (r.status == 100) continue;  // interim
             out.push_back(std::move(r));
           }
+          end = pos;
           return true;
         },
         limit);
+    if (out.size() == count) taken_ = end;
     return out;
   }
 
@@ -132,6 +136,7 @@ class Raw {
  private:
   int fd_ = -1;
   std::string data_;
+  std::size_t taken_ = 0;  // bytes of data_ consumed by responses()
   bool closed_ = false;
 };
 
@@ -365,6 +370,52 @@ TEST(FrontDoor, ComputeBeyondTheAdmissionLimitIsRefusedFast) {
   ASSERT_TRUE(metrics);
   EXPECT_NE(metrics->body.find("route=\"refused\""), std::string::npos);
   EXPECT_NE(metrics->body.find("efeplan_http_open_connections "), std::string::npos);
+}
+
+// A refusal for overload keeps the connection: requests pipelined behind a
+// refused one are answered in order, and the same connection is served once
+// the server has room again.
+TEST(FrontDoor, RefusedConnectionsStayUsable) {
+  TempDir dir;
+  ServerProcess server(dir.path(), {"--max-inflight", "1", "--max-queued", "0"});
+  server.start();
+  json req = landscape_request();
+  req["x"]["n"] = 250;
+  req["y"]["n"] = 250;
+  const std::string big = req.dump();
+  auto busy = std::async(std::launch::async, [&] {
+    Raw c(server.port());
+    if (!c.send(post("/v1/landscape", big))) return 0;
+    return c.response(std::chrono::milliseconds(60000)).status;
+  });
+  ASSERT_TRUE(eventually([&] {
+    auto m = server.client().Get("/metrics");
+    return m && m->body.find("efeplan_http_compute_executing 1") != std::string::npos;
+  }, std::chrono::milliseconds(10000)));
+
+  Raw c(server.port());
+  const std::string efe = efe_request().dump();
+  ASSERT_TRUE(c.send(post("/v1/efe", efe) + post("/v1/efe", efe) + kHealthz));
+  const auto rs = c.responses(3, std::chrono::milliseconds(10000));
+  // The landscape may end while the batch is read; then an efe is served.
+  if (busy.wait_for(std::chrono::seconds(0)) != std::future_status::ready) {
+    ASSERT_EQ(rs.size(), 3U);
+    EXPECT_EQ(rs[0].status, 503);
+    EXPECT_EQ(error_code(rs[0]), "overloaded");
+    EXPECT_EQ(rs[1].status, 503);
+    EXPECT_EQ(rs[2].status, 200);
+    EXPECT_NE(rs[2].body.find("\"ok\""), std::string::npos);
+  }
+  EXPECT_EQ(busy.get(), 200);
+  // The worker frees its slot just after it has written the landscape; until
+  // then a refusal is right, and it too leaves the connection open.
+  RawResponse r;
+  EXPECT_TRUE(eventually([&] {
+    if (!c.send(post("/v1/efe", efe))) return false;
+    r = c.response(std::chrono::milliseconds(10000));
+    return r.status == 200;
+  }, std::chrono::milliseconds(5000))) << r.status << "\n" << r.head << r.body;
+  EXPECT_NE(r.body.find("\"efe\""), std::string::npos);
 }
 
 TEST(FrontDoor, ConnectionsBeyondTheLimitGet503) {

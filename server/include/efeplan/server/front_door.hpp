@@ -134,13 +134,17 @@ class FrontDoor {
   void reactor_loop();
   void worker_loop();
   void to_reactor(std::unique_ptr<Connection> c);
-  void dispatch(std::unique_ptr<Connection> c);
+  // Hands a complete request to the workers, or refuses it for overload
+  // (503 + Retry-After). Returns the connection when it stays with the
+  // reactor: refused, kept open and still in the epoll set.
+  std::unique_ptr<Connection> dispatch(std::unique_ptr<Connection> c);
   void answer(Connection& c, int status, std::string_view code, std::string_view message,
               bool keep_open, std::string_view extra_headers = {});
   void close_connection(std::unique_ptr<Connection> c);
   // A request is answered and the connection stays open: drop its bytes,
   // reset the per-request state and give the connection back to the reactor.
   void next_request(std::unique_ptr<Connection> c);
+  void reset_for_next(Connection& c) const;
   // After a response that ends the connection: shut it for writing and let
   // the reactor read and drop what the client still sends, for a bounded
   // time, before closing. Closing with unread input would reset the
