@@ -68,8 +68,13 @@ endif()
 add_subdirectory(planner)
 if(EFEPLAN_SANITIZE)
   # The installed library of a sanitizer build calls into the sanitizer
-  # runtime, so a program that links it (examples/consumer) needs the flag too.
+  # runtime, so a program that links it (examples/consumer) needs the flag
+  # too, and it must compile with it: under ASan (__SANITIZE_ADDRESS__) Eigen
+  # switches to its own aligned allocator, so a matrix the library sized and
+  # the program frees would otherwise go to the wrong free().
   string(REPLACE "," "$<COMMA>" efeplan_sanitize_genex "${EFEPLAN_SANITIZE}")
+  target_compile_options(efeplan_planner INTERFACE
+    $<INSTALL_INTERFACE:-fsanitize=${efeplan_sanitize_genex}>)
   target_link_options(efeplan_planner INTERFACE
     $<INSTALL_INTERFACE:-fsanitize=${efeplan_sanitize_genex}>)
 endif()
@@ -88,13 +93,17 @@ endif()
 if(EFEPLAN_SANITIZE AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # On instrumented code GCC 12's -Wmaybe-uninitialized flags std::regex's
   # own std::function members (false positives); the targets that compile
-  # std::regex (the routes, the server tests) skip that warning here. The dev
-  # and release builds keep it.
+  # std::regex (the routes, the server and hardening tests) skip that warning
+  # here. The dev and release builds keep it.
   set(efeplan_regex_targets efeplan_server_lib)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/server/CMakeLists.txt AND TARGET efeplan-server
      AND EFEPLAN_BUILD_TESTS)
-    get_property(efeplan_server_tests DIRECTORY tests/server PROPERTY BUILDSYSTEM_TARGETS)
-    list(APPEND efeplan_regex_targets ${efeplan_server_tests})
+    foreach(efeplan_dir IN ITEMS tests/server tests/hardening)
+      if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${efeplan_dir}/CMakeLists.txt)
+        get_property(efeplan_dir_targets DIRECTORY ${efeplan_dir} PROPERTY BUILDSYSTEM_TARGETS)
+        list(APPEND efeplan_regex_targets ${efeplan_dir_targets})
+      endif()
+    endforeach()
   endif()
   foreach(t IN LISTS efeplan_regex_targets)
     if(NOT TARGET ${t})
