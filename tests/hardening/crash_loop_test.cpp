@@ -68,6 +68,15 @@ struct TrackedRun {
   std::set<std::string> whole;    // stored rows already found whole
 };
 
+// Sanitizer builds plan several times slower and set EFEPLAN_TEST_TIME_SCALE
+// (scripts/sanitize.sh): the random kill window stretches with them, so that
+// runs store as many repetitions between kills as on an optimised build.
+int time_scale() {
+  const char* v = std::getenv("EFEPLAN_TEST_TIME_SCALE");
+  const int s = v != nullptr ? std::atoi(v) : 1;
+  return s >= 1 ? s : 1;
+}
+
 uint32_t loop_seed() {
   if (const char* s = std::getenv("EFEPLAN_CRASH_SEED"); s != nullptr && *s != '\0') {
     return static_cast<uint32_t>(std::stoul(s));
@@ -170,7 +179,7 @@ TEST(CrashSafety, KillNineLoopKeepsEveryAcknowledgedRepetition) {
   std::printf("crash loop: seed %u (EFEPLAN_CRASH_SEED=%u repeats the kill moments)\n", seed, seed);
   std::fflush(stdout);  // before the harness forks
   std::mt19937 rng(seed);
-  std::uniform_int_distribution<int> wait_ms(0, 2500);
+  std::uniform_int_distribution<int> wait_ms(0, 2500 * time_scale());
   std::uniform_int_distribution<int> jitter_ms(0, 20);
   const std::vector<Variant> vs = variants();
 
