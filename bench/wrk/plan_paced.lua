@@ -1,11 +1,13 @@
 -- wrk script for the overload check (tests/hardening/overload.sh): the
 -- paper's first planning step (plan.lua's request), each connection pausing
--- PACE_MS milliseconds before each request, so that C connections offer
--- about C * 1000 / (PACE_MS + latency) requests a second. Counts the
+-- on average PACE_MS milliseconds before each request, so that C connections
+-- offer about C * 1000 / (PACE_MS + latency) requests a second. Counts the
 -- responses by status and prints them as "status <code> <count>" lines,
 -- with the Retry-After header seen on refusals.
 --
--- Environment: PACE_MS (default 0: back to back), EFEPLAN_API_KEY.
+-- Environment: PACE_MS (default 0: back to back), EFEPLAN_API_KEY, BODY_FILE
+-- (a file whose JSON replaces plan.lua's body; overload.sh writes one with a
+-- longer horizon).
 
 local pace = tonumber(os.getenv("PACE_MS") or "0")
 local threads = {}
@@ -13,18 +15,31 @@ local threads = {}
 -- The request (method, headers, the paper's body) is plan.lua's, beside this file.
 local here = debug.getinfo(1, "S").source:match("^@(.*/)") or "./"
 dofile(here .. "plan.lua")
+local body_file = os.getenv("BODY_FILE")
+if body_file ~= nil and body_file ~= "" then
+  local f = assert(io.open(body_file, "rb"))
+  wrk.body = f:read("*a")
+  f:close()
+end
 
 function setup(thread)
   table.insert(threads, thread)
 end
 
 function init(args)
+  math.randomseed(os.time() + tonumber(tostring({}):match("0x(%x+)") or "0", 16) % 100000)
   counts = {}
   retry_after = ""
 end
 
+-- Each pause is drawn from an exponential distribution with mean PACE_MS:
+-- the connections' requests then form a Poisson stream. A fixed pause would
+-- let the connections fall into step (all refused at once, all back at once
+-- PACE_MS later), offering bursts with idle gaps between them instead of a
+-- steady rate.
 function delay()
-  return pace
+  if pace <= 0 then return 0 end
+  return math.floor(-pace * math.log(1 - math.random()) + 0.5)
 end
 
 function response(status, headers, body)

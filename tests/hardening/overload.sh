@@ -1,8 +1,12 @@
 #!/usr/bin/env bash
-# Overload of POST /v1/plan (the paper's first planning step) on the release
-# efeplan-server with its default admission limits, driven by wrk.
-#  1. Unloaded: a probe alone (one plan and one /healthz every 100 ms, curl)
-#     gives the unloaded latencies.
+# Overload of POST /v1/plan (the paper's first planning step, with the
+# horizon OVERLOAD_HORIZON) on the release efeplan-server with its default
+# admission limits, driven by wrk. The paper's horizon 5 costs about 0.2 ms,
+# more plans a second than one CPU of wrk can offer ten times over on this
+# kind of machine; horizon 20 (about 2 ms) can be.
+#  1. Unloaded: a probe alone (20 plans and 20 /healthz a second, each from
+#     one curl process on a kept-alive connection) gives the unloaded
+#     latencies.
 #  2. Capacity: wrk back to back on as many connections as the server admits
 #     (--max-inflight + --max-queued): served requests a second.
 #  3. 2x and 10x: wrk paced (bench/wrk/plan_paced.lua) to offer about 2 and
@@ -11,8 +15,8 @@
 # probe's admitted-plan p50/p99, refused-plan p99 and /healthz p99, and the
 # server's state after. Fails if the server died, /healthz failed, a
 # refusal lacked Retry-After, the admitted p99 exceeded twice the unloaded
-# p99, or wrk offered less than 1.5x (resp. 7x) the capacity, so that a
-# load generator too weak for the test cannot pass it.
+# p99, or wrk offered less than 3/4 of the asked load, so that a load
+# generator too weak for the test cannot pass it.
 #
 # Where the load comes from (OVERLOAD_ISOLATION):
 #   split   the load generator and the probe act as a second host: they run
@@ -26,7 +30,9 @@
 #
 # Usage: tests/hardening/overload.sh
 # Environment: OVERLOAD_SECONDS (60), CAPACITY_SECONDS (20),
-#   OVERLOAD_ISOLATION (auto), EFEPLAN_SERVER.
+#   OVERLOAD_HORIZON (20), OVERLOAD_ISOLATION (auto), EFEPLAN_SERVER,
+#   OVERLOAD_SERVER_FLAGS (extra server flags, e.g. "--max-queued 0"),
+#   OVERLOAD_FACTORS (the loads as multiples of the capacity; "2 10").
 # A scripted check (about three minutes), not part of CTest.
 set -euo pipefail
 . "$(dirname "$0")/lib.sh"
@@ -79,23 +85,28 @@ else
   hd_log "shared: wrk (nice 10), the probe and the server share all CPUs over loopback"
 fi
 hd_build
-hd_start
+# shellcheck disable=SC2086 # OVERLOAD_SERVER_FLAGS is a list of flags
+hd_start ${OVERLOAD_SERVER_FLAGS:-}
 seconds="${OVERLOAD_SECONDS:-60}"
 cap_seconds="${CAPACITY_SECONDS:-20}"
 lua="$hd_root/bench/wrk/plan_paced.lua"
 body="$hd_tmp/plan.json"
-# The request body of bench/wrk/plan.lua, for the probe.
-awk '/^wrk.body = \[=\[/ {on = 1; next} /^\]=\]/ {on = 0} on' "$hd_root/bench/wrk/plan.lua" >"$body"
+horizon="${OVERLOAD_HORIZON:-20}"
+# The request body of bench/wrk/plan.lua with that horizon, for wrk and the probe.
+awk '/^wrk.body = \[=\[/ {on = 1; next} /^\]=\]/ {on = 0} on' "$hd_root/bench/wrk/plan.lua" |
+  sed "s/\"horizon\": 5,/\"horizon\": $horizon,/" >"$body"
+grep -q "\"horizon\": $horizon," "$body" || { hd_log "could not set the horizon in the body"; exit 1; }
+export BODY_FILE="$body"
 inflight="$(sed -n 's/^  max-inflight *//p' "$hd_tmp/server.out")"
 queued="$(sed -n 's/^  max-queued *//p' "$hd_tmp/server.out")"
 admitted=$(( inflight + queued ))
-hd_log "server admits $inflight executing + $queued waiting compute requests"
+hd_log "server admits $inflight executing + $queued waiting compute requests; plan horizon $horizon"
 
 probe() {  # probe SECONDS TAG: plan and healthz probes side by side
-  hd_probe "$hd_base/v1/plan" "$1" 0.1 "$hd_tmp/plan_$2.txt" \
+  hd_probe_steady "$hd_base/v1/plan" "$1" 20 "$hd_tmp/plan_$2.txt" \
     -X POST -H 'Content-Type: application/json' --data-binary "@$body" &
   local p1=$!
-  hd_probe "$hd_base/healthz" "$1" 0.1 "$hd_tmp/healthz_$2.txt" &
+  hd_probe_steady "$hd_base/healthz" "$1" 20 "$hd_tmp/healthz_$2.txt" &
   local p2=$!
   wait "$p1" "$p2"
 }
@@ -109,10 +120,10 @@ served_rate() {  # from a wrk output with plan_paced.lua's lines
 status_count() { awk -v s="$2" '$1 == "status" && $2 == s { print $3 }' "$1" | head -1; }
 
 # 1. Unloaded.
-probe 20 unloaded
-read -r _ _ base_p99 _ < <(stat_of "$hd_tmp/plan_unloaded.txt" 200)
+probe 30 unloaded
+read -r base_n base_p50 base_p99 _ < <(stat_of "$hd_tmp/plan_unloaded.txt" 200)
 read -r _ _ base_h99 _ < <(stat_of "$hd_tmp/healthz_unloaded.txt" 200)
-hd_log "unloaded: plan p99 $base_p99 ms, /healthz p99 $base_h99 ms (probe, curl)"
+hd_log "unloaded: plan p50 $base_p50 ms, p99 $base_p99 ms ($base_n probes); /healthz p99 $base_h99 ms (probe, curl)"
 
 # 2. Capacity.
 PACE_MS=0 "${client[@]}" nice -n 10 wrk -t"$wrk_threads" -c"$admitted" -d"${cap_seconds}s" --latency -s "$lua" "$hd_base/v1/plan" \
@@ -125,10 +136,11 @@ hd_log "capacity: $capacity plans/s on $admitted connections (refused: ${refused
 status=0
 printf '\n%-5s %-7s %-9s %-9s %-9s %-11s %-13s %-13s %-13s %-12s %s\n' load conns offered/s \
   served/s refused/s retry_after admitted_p50 admitted_p99 refused_p99 healthz_p99 healthz_fail
-for factor in 2 10; do
-  target=$(( factor * capacity ))
-  if [ "$factor" -eq 2 ]; then conns=64; else conns=256; fi
-  # Each connection waits PACE_MS before each request: conns / (pace + ~1 ms) = target.
+for factor in ${OVERLOAD_FACTORS:-2 10}; do
+  target="$(awk -v f="$factor" -v c="$capacity" 'BEGIN { printf "%d", f * c }')"
+  if awk -v f="$factor" 'BEGIN { exit !(f <= 2) }'; then conns=64; else conns=256; fi
+  # Each connection waits PACE_MS on average before each request:
+  # conns / (pace + latency) = target.
   pace=$(( conns * 1000 / target ))
   [ "$pace" -ge 1 ] || pace=1
   PACE_MS="$pace" "${client[@]}" nice -n 10 wrk -t"$wrk_threads" -c"$conns" -d"${seconds}s" --timeout 10s -s "$lua" \
@@ -142,21 +154,23 @@ for factor in 2 10; do
   served="$(served_rate "$hd_tmp/wrk_$factor.txt" "$seconds")"
   refused=$(( $(status_count "$hd_tmp/wrk_$factor.txt" 503 || echo 0) / seconds ))
   retry="$(awk '$1 == "retry_after" {print $2}' "$hd_tmp/wrk_$factor.txt")"
-  read -r _ a50 a99 _ < <(stat_of "$hd_tmp/plan_x$factor.txt" 200)
+  read -r a_n a50 a99 _ < <(stat_of "$hd_tmp/plan_x$factor.txt" 200)
   read -r _ _ r99 _ < <(stat_of "$hd_tmp/plan_x$factor.txt" 503)
   read -r _ _ h99 _ < <(stat_of "$hd_tmp/healthz_x$factor.txt" 200)
   hfail="$(awk '$1 != 200' "$hd_tmp/healthz_x$factor.txt" | wc -l)"
   printf '%-5s %-7s %-9s %-9s %-9s %-11s %-13s %-13s %-13s %-12s %s\n' "${factor}x" "$conns" \
     "$offered" "$served" "$refused" "$retry" "$a50" "$a99" "$r99" "$h99" "$hfail"
   grep -E '^status|^socket_errors' "$hd_tmp/wrk_$factor.txt" | sed 's/^/      wrk: /'
+  awk -v o="$offered" -v s="$served" -v c="$capacity" -v n="$a_n" -v a="$a99" -v b="$base_p99" \
+    'BEGIN { printf "      offered %.1fx capacity, served %.0f%% of capacity; %d admitted probes, p99 %.2fx unloaded\n", o / c, 100 * s / c, n, (a == "-" ? 0 : a / b) }'
   if ! kill -0 "$hd_pid" 2>/dev/null; then
     hd_log "the server died at ${factor}x"; cat "$hd_tmp/server.err" >&2; exit 1
   fi
   [ "$hfail" -eq 0 ] || { hd_log "/healthz failed $hfail times at ${factor}x"; status=1; }
   [ "$refused" -eq 0 ] || [ "$retry" = 1 ] || { hd_log "refusals without Retry-After: 1"; status=1; }
-  need=$(( factor == 2 ? 15 : 70 ))  # offered/capacity in tenths: 1.5x, 7x
-  if [ $(( offered * 10 )) -lt $(( need * capacity )) ]; then
-    hd_log "wrk offered only $offered/s, under $need/10 of the capacity at ${factor}x"; status=1
+  # wrk must have offered at least three quarters of the asked load.
+  if awk -v o="$offered" -v f="$factor" -v c="$capacity" 'BEGIN { exit !(o < 0.75 * f * c) }'; then
+    hd_log "wrk offered only $offered/s, under 3/4 of ${factor}x the capacity"; status=1
   fi
   if [ "$a99" != "-" ] && awk -v a="$a99" -v b="$base_p99" 'BEGIN { exit !(a > 2 * b) }'; then
     hd_log "admitted p99 $a99 ms is over twice the unloaded $base_p99 ms at ${factor}x"; status=1
