@@ -181,8 +181,18 @@ long long Field::integer(long long lo, long long hi) const {
     fail(codes::kWrongType, "expected an integer, got " + type_name(j));
   }
   if (v < lo || v > hi) {
-    fail(codes::kOutOfRange,
-         "must be an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    // An open end (no bound but the type's) is not printed as a number.
+    constexpr long long kMax = std::numeric_limits<long long>::max();
+    constexpr long long kMin = std::numeric_limits<long long>::min();
+    std::string range;
+    if (hi == kMax && lo != kMin) {
+      range = ">= " + std::to_string(lo);
+    } else if (lo == kMin && hi != kMax) {
+      range = "<= " + std::to_string(hi);
+    } else {
+      range = "in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+    }
+    fail(codes::kOutOfRange, "must be an integer " + range);
   }
   return v;
 }

@@ -1128,6 +1128,19 @@ TEST(Rule, MessagesNameTheProblem) {
   }
 }
 
+// A range open at one end is written as such, not with the integer type's
+// largest value.
+TEST(Rule, OpenRangesAreWrittenAsBounds) {
+  json p = plan_request();
+  p["horizon"] = 0;
+  try {
+    api::plan(p, Limits{});
+    FAIL();
+  } catch (const ApiError& err) {
+    EXPECT_EQ(std::string(err.what()), "must be an integer >= 1") << err.what();
+  }
+}
+
 // Every node of a valid request replaced by values of every wrong kind: the
 // call either succeeds or fails with ApiError 422 and a pointer; nothing else
 // ever escapes.
