@@ -667,6 +667,8 @@ constexpr const char* kDocument = R"json(
           "created_at": {"type": "string", "format": "date-time"},
           "updated_at": {"type": "string", "format": "date-time"},
           "progress": {"$ref": "#/components/schemas/Progress"},
+          "agents": {"type": "array", "items": {"type": "string"}, "description": "In GET /v1/runs: the agents' names (the config's agents)"},
+          "repetitions": {"type": "integer", "description": "In GET /v1/runs: the config's repetitions"},
           "config_hash": {"type": "string", "description": "Hex SHA-256 of the normalised config's compact JSON"},
           "config": {"type": "object", "description": "The normalised request: preset expanded, every default filled; POSTing it again replays the same numbers"},
           "summary": {"type": "object", "nullable": true, "description": "When done: per agent name",

@@ -221,7 +221,15 @@ api::json RunService::list(int limit, int offset) const {
   for (const RunRecord& r : rows) wire.push_back(to_wire(r, false));
   api::json j = api::run_list_to_json(wire, limit, offset, static_cast<int>(store_.count_runs()));
   auto& runs = j["runs"];
-  for (std::size_t i = 0; i < rows.size() && i < runs.size(); ++i) add_details(runs[i], rows[i]);
+  for (std::size_t i = 0; i < rows.size() && i < runs.size(); ++i) {
+    add_details(runs[i], rows[i]);
+    // list_runs() gives {"agents": [names], "repetitions"} in place of the config.
+    const api::json brief = api::json::parse(rows[i].config, nullptr, false);
+    if (brief.is_object()) {
+      runs[i]["agents"] = brief.value("agents", api::json::array());
+      runs[i]["repetitions"] = brief.value("repetitions", api::json(nullptr));
+    }
+  }
   return j;
 }
 

@@ -596,9 +596,14 @@ std::optional<RunRecord> Store::get_run(const std::string& id) const {
 
 std::vector<RunRecord> Store::list_runs(int limit, int offset) const {
   auto c = reader();
-  // config and summary are left out of the listing ('' and NULL).
+  // The listing leaves out the summary (NULL) and keeps of the config only
+  // the agents' names and the repetitions: {"agents": [...], "repetitions"}.
   auto s = c->prepare(
-      "SELECT id, name, status, completed, total, '', config_hash, NULL, reason, message, "
+      "SELECT id, name, status, completed, total, "
+      "json_object('agents', (SELECT json_group_array(json_extract(a.value, '$.name')) "
+      "FROM json_each(runs.config, '$.agents') AS a), "
+      "'repetitions', json_extract(runs.config, '$.repetitions')), "
+      "config_hash, NULL, reason, message, "
       "created_at, started_at, finished_at, updated_at FROM runs "
       "ORDER BY seq DESC LIMIT ?1 OFFSET ?2");
   s.bind(1, limit).bind(2, offset);

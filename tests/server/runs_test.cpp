@@ -194,6 +194,12 @@ TEST_F(Runs, LifecycleNumbersTrajectoriesAndRestart) {
   EXPECT_EQ(list["runs"][0]["id"], second);
   EXPECT_EQ(list["runs"][1]["id"], id);
   EXPECT_EQ(list["total"], 2);
+  // Each item names its agents and repetitions (from the stored config).
+  EXPECT_EQ(list["runs"][0]["agents"], json::array({"EFE1"}));
+  EXPECT_EQ(list["runs"][0]["repetitions"], 1);
+  EXPECT_EQ(list["runs"][1]["agents"], json::array({"EFE1", "EFE2"}));
+  EXPECT_EQ(list["runs"][1]["repetitions"], 40);
+  EXPECT_FALSE(list["runs"][1].contains("config"));
   const json page = get_json(*server_, "/v1/runs?limit=1&offset=1");
   ASSERT_EQ(page["runs"].size(), 1U);
   EXPECT_EQ(page["runs"][0]["id"], id);

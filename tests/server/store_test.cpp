@@ -157,7 +157,8 @@ TEST(Store, ListsNewestFirstWithPaging) {
   ASSERT_EQ(page.size(), 2U);
   EXPECT_EQ(page[0].id, "r4");
   EXPECT_EQ(page[1].id, "r3");
-  EXPECT_TRUE(page[0].config.empty());  // listings leave the config out
+  // Listings keep of the config only the agents' names and the repetitions.
+  EXPECT_EQ(page[0].config, R"({"agents":[],"repetitions":2})");
   page = store.list_runs(10, 4);
   ASSERT_EQ(page.size(), 1U);
   EXPECT_EQ(page[0].id, "r0");
