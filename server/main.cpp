@@ -88,8 +88,8 @@ int serve(const Config& config, const sigset_t& signals) {
   door.max_body = config.max_body;
   FrontDoorEvents events;
   events.answered = [&routes](std::string_view method, std::string_view path, int status,
-                              std::string_view code) {
-    routes.front_door_answered(method, path, status, code);
+                              std::string_view code, std::string_view request_id) {
+    routes.front_door_answered(method, path, status, code, request_id);
   };
   HttpServer http(door, std::move(events));
   routes.set_front_door_stats([&http] { return http.front_door_stats(); });

@@ -251,7 +251,7 @@ void FrontDoor::adopt(int fd) {
     (void)send_now(fd, head + body);
     ::shutdown(fd, SHUT_RDWR);
     ::close(fd);
-    if (events_.answered) events_.answered("", "", 503, "too_many_connections");
+    if (events_.answered) events_.answered("", "", 503, "too_many_connections", id);
     return;
   }
   ++open_;
@@ -307,7 +307,7 @@ void FrontDoor::answer(Connection& c, int status, std::string_view code, std::st
   out += "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n";
   out += body;
   if (!send_now(c.fd, out)) c.eof = true;  // could not write: close it
-  if (events_.answered) events_.answered(c.method, c.path, status, code);
+  if (events_.answered) events_.answered(c.method, c.path, status, code, id);
 }
 
 // ---------------------------------------------------------------- the head

@@ -207,11 +207,12 @@ bool Routes::on_request_start(const Request& req, Response& res) const {
 }
 
 void Routes::front_door_answered(std::string_view method, std::string_view path, int status,
-                                 std::string_view code) {
+                                 std::string_view code, std::string_view request_id) {
   const std::string route = code == "overloaded" ? "refused" : "front_door";
   metrics_.observe_request(route, method.empty() ? "-" : method, status, 0.0);
   if (config_.access_log) {
-    const std::string text = "access id=- method=" + printable(method.empty() ? "-" : method) +
+    const std::string text = "access id=" + printable(request_id.empty() ? "-" : request_id) +
+                             " method=" + printable(method.empty() ? "-" : method) +
                              " path=" + printable(path.empty() ? "-" : path) +
                              " status=" + std::to_string(status) + " by=front_door code=" +
                              std::string(code) + "\n";

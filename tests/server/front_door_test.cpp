@@ -440,6 +440,14 @@ TEST(FrontDoor, ConnectionsBeyondTheLimitGet503) {
   EXPECT_EQ(r.status, 503);
   EXPECT_EQ(error_code(r), "too_many_connections");
   EXPECT_TRUE(extra.closed_by_server(std::chrono::milliseconds(3000)));
+  // The access log names the refusal by the X-Request-Id it was sent with.
+  std::smatch m;
+  static const std::regex id_re("\r\nX-Request-Id: *([^\r\n]+)", std::regex::icase);
+  ASSERT_TRUE(std::regex_search(r.head, m, id_re)) << r.head;
+  const std::string logged = "access id=" + m[1].str() + " method=- path=- status=503";
+  EXPECT_TRUE(eventually([&] { return server.stderr_text().find(logged) != std::string::npos; },
+                         std::chrono::milliseconds(5000)))
+      << logged << "\n" << server.stderr_text();
   held.clear();  // once they close, new clients get in again
   EXPECT_TRUE(eventually([&] {
     Raw c(server.port());

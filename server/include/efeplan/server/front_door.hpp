@@ -59,9 +59,10 @@ struct FrontDoorOptions {
 // What the front door reports about the requests it answers itself.
 struct FrontDoorEvents {
   // A response written by the front door (408, 400, 431, 503): the method and
-  // path when known, the status and the reason code.
+  // path when known, the status, the reason code and the response's
+  // X-Request-Id.
   std::function<void(std::string_view method, std::string_view path, int status,
-                     std::string_view code)>
+                     std::string_view code, std::string_view request_id)>
       answered;
 };
 

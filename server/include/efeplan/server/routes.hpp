@@ -36,7 +36,7 @@ class Routes {
   // A response the front door wrote itself (overload, timeouts, malformed
   // heads): counted in /metrics and written to the access log.
   void front_door_answered(std::string_view method, std::string_view path, int status,
-                           std::string_view code);
+                           std::string_view code, std::string_view request_id);
   // The front door's connection and admission counts, for /metrics.
   void set_front_door_stats(std::function<FrontDoor::Stats()> stats) {
     front_door_stats_ = std::move(stats);
