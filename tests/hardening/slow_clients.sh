@@ -7,9 +7,9 @@
 # ever failed or the server died.
 #
 # Usage: tests/hardening/slow_clients.sh
-# Environment: SLOW_SECONDS_H (60), SLOW_SECONDS_B (30), SLOW_SECONDS_X (30),
+# Environment: SLOW_SECONDS_H, SLOW_SECONDS_B, SLOW_SECONDS_X (60 each),
 #   SLOW_CONNECTIONS (500), EFEPLAN_SERVER (the binary).
-# A scripted check (about two minutes), not part of CTest; the front door
+# A scripted check (about three and a half minutes), not part of CTest; the front door
 # tests (tests/server/front_door_test.cpp) cover the same mechanism in CI.
 set -euo pipefail
 . "$(dirname "$0")/lib.sh"
@@ -24,7 +24,7 @@ printf '%-6s %-10s %-9s %-8s %-8s %-8s %-8s %-9s %s\n' mode seconds held_max \
 for mode in H B X; do
   var="SLOW_SECONDS_$mode"
   seconds="${!var:-}"
-  [ -n "$seconds" ] || { [ "$mode" = H ] && seconds=60 || seconds=30; }
+  [ -n "$seconds" ] || seconds=60
   case "$mode" in
     H) url="$hd_base/v1/plan"; extra=(-t POST -i 5) ;;
     B) url="$hd_base/v1/plan"; extra=(-t POST -i 5 -s 65536) ;;
