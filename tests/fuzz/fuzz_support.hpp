@@ -15,6 +15,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "../common/json_checks.hpp"
+
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 
 namespace efeplan_fuzz {
@@ -68,30 +70,9 @@ class Reader {
   size_t pos_ = 0;
 };
 
-// Whether every number in the document is finite (iterative walk, so a deep
-// document cannot exhaust the stack); `where` receives the pointer of the
-// first one that is not.
-inline bool all_numbers_finite(const nlohmann::json& root, std::string& where) {
-  std::vector<std::pair<const nlohmann::json*, std::string>> pending{{&root, ""}};
-  while (!pending.empty()) {
-    auto [j, path] = pending.back();
-    pending.pop_back();
-    if (j->is_number_float() && !std::isfinite(j->get<double>())) {
-      where = path;
-      return false;
-    }
-    if (j->is_array()) {
-      for (size_t i = 0; i < j->size(); ++i) {
-        pending.emplace_back(&(*j)[i], path + "/" + std::to_string(i));
-      }
-    } else if (j->is_object()) {
-      for (auto it = j->begin(); it != j->end(); ++it) {
-        pending.emplace_back(&it.value(), path + "/" + it.key());
-      }
-    }
-  }
-  return true;
-}
+// Whether every number in the document is finite; `where` receives the
+// pointer of the first one that is not (tests/common/json_checks.hpp).
+using efeplan::test::all_numbers_finite;
 
 // RFC 6901: empty (the whole document) or '/'-separated tokens in which '~'
 // only appears as "~0" or "~1".

@@ -30,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "../common/json_checks.hpp"
 #include "harness.hpp"
 
 namespace efeplan::test {
@@ -105,30 +106,6 @@ Timed timed_post(int port, const std::string& path, const std::string& body) {
   out.status = r->status;
   out.body = r->body;
   return out;
-}
-
-// Every number of a parsed document is finite (iterative walk); `where` gets
-// the pointer of the first one that is not.
-bool all_finite(const json& root, std::string& where) {
-  std::vector<std::pair<const json*, std::string>> pending{{&root, ""}};
-  while (!pending.empty()) {
-    auto [j, path] = pending.back();
-    pending.pop_back();
-    if (j->is_number_float() && !std::isfinite(j->get<double>())) {
-      where = path;
-      return false;
-    }
-    if (j->is_array()) {
-      for (std::size_t i = 0; i < j->size(); ++i) {
-        pending.emplace_back(&(*j)[i], path + "/" + std::to_string(i));
-      }
-    } else if (j->is_object()) {
-      for (auto it = j->begin(); it != j->end(); ++it) {
-        pending.emplace_back(&it.value(), path + "/" + it.key());
-      }
-    }
-  }
-  return true;
 }
 
 // The raw text carries no NaN or infinity: outside strings only JSON's
@@ -597,7 +574,7 @@ Verdict check_response(const std::string& label, const std::string& route, const
     return v;
   }
   std::string where;
-  EXPECT_TRUE(all_finite(j, where)) << label << ": non-finite at " << where;
+  EXPECT_TRUE(all_numbers_finite(j, where)) << label << ": non-finite at " << where;
   if (t.status == 422) {
     expect_error_body(label, t.body);
     const json& e = j["error"];
@@ -632,13 +609,13 @@ void check_run_outcome(const std::string& label, const ServerProcess& s, const s
   ASSERT_TRUE(finished) << label << ": the run did not finish: " << run.dump();
   final_status = run.value("status", "");
   std::string where;
-  EXPECT_TRUE(all_finite(run, where)) << label << ": " << where;
+  EXPECT_TRUE(all_numbers_finite(run, where)) << label << ": " << where;
   auto r = c.Get(("/v1/runs/" + id + "/trajectories").c_str());
   ASSERT_TRUE(r) << label;
   EXPECT_EQ(r->status, 200) << label << ": " << r->body.substr(0, 200);
   EXPECT_EQ(non_finite_text(r->body), "") << label;
   const json traj = json::parse(r->body);
-  EXPECT_TRUE(all_finite(traj, where)) << label << ": " << where;
+  EXPECT_TRUE(all_numbers_finite(traj, where)) << label << ": " << where;
   // Keep the store small for the sweep that follows.
   auto d = c.Delete(("/v1/runs/" + id).c_str());
   EXPECT_TRUE(d && d->status == 204) << label;
