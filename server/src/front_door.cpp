@@ -472,7 +472,6 @@ FrontDoor::Head FrontDoor::examine(Connection& c) {
 // ---------------------------------------------------------------- threads
 
 std::unique_ptr<FrontDoor::Connection> FrontDoor::dispatch(std::unique_ptr<Connection> c) {
-  c->queued_at = Clock::now();
   std::unique_lock lock(ready_mutex_);
   if (workers_stop_) {
     lock.unlock();
@@ -600,7 +599,7 @@ void FrontDoor::reactor_loop() {
     while (h == Head::kReady) {
       c = dispatch(std::move(c));
       if (!c) return nullptr;
-      h = c->buffer.empty() ? Head::kIncomplete : examine(*c);
+      h = examine(*c);
     }
     if (h == Head::kClose) {  // answered with an error: the client may still be sending
       ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);

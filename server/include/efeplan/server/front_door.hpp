@@ -118,7 +118,6 @@ class FrontDoor {
     std::chrono::steady_clock::time_point deadline;  // idle or head deadline
     std::chrono::steady_clock::time_point read_deadline;
     std::chrono::steady_clock::time_point write_deadline;
-    std::chrono::steady_clock::time_point queued_at;
     std::string method, path;
 
     // Stream operations for cpp-httplib: buffered bytes first, then the
