@@ -8,34 +8,27 @@ target_link_libraries(efeplan_server_unit_tests
   PRIVATE efeplan::server_core SQLite::SQLite3 GTest::gtest_main efeplan::warnings)
 gtest_discover_tests(efeplan_server_unit_tests PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
 
+# efeplan_server_process_tests(<name> <sources>...): GoogleTest executables
+# that start the real efeplan-server binary (through harness.cpp).
+function(efeplan_server_process_tests name)
+  add_executable(${name} harness.cpp ${ARGN})
+  target_link_libraries(${name}
+    PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::HTTPLIB
+            GTest::gtest_main Threads::Threads efeplan::warnings)
+  target_compile_definitions(${name} PRIVATE
+    EFEPLAN_SERVER_BINARY="$<TARGET_FILE:efeplan-server>")
+  add_dependencies(${name} efeplan-server)
+  gtest_discover_tests(${name} PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
+endfunction()
+
 if(TARGET efeplan-server)
-  add_executable(efeplan_server_integration_tests
-    harness.cpp
+  efeplan_server_process_tests(efeplan_server_integration_tests
     endpoints_test.cpp
     runs_test.cpp
     robustness_test.cpp
     hostile_input_test.cpp
     access_test.cpp)
-  target_link_libraries(efeplan_server_integration_tests
-    PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::HTTPLIB
-            GTest::gtest_main Threads::Threads efeplan::warnings)
-  target_compile_definitions(efeplan_server_integration_tests PRIVATE
-    EFEPLAN_SERVER_BINARY="$<TARGET_FILE:efeplan-server>")
-  add_dependencies(efeplan_server_integration_tests efeplan-server)
-  gtest_discover_tests(efeplan_server_integration_tests
-    PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
-endif()
-
-# The front door (server/src/front_door.cpp) over raw sockets: body limits,
-# slow heads, admission control, connection limit, header tricks.
-if(TARGET efeplan-server)
-  add_executable(efeplan_server_front_door_tests harness.cpp front_door_test.cpp)
-  target_link_libraries(efeplan_server_front_door_tests
-    PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::HTTPLIB
-            GTest::gtest_main Threads::Threads efeplan::warnings)
-  target_compile_definitions(efeplan_server_front_door_tests PRIVATE
-    EFEPLAN_SERVER_BINARY="$<TARGET_FILE:efeplan-server>")
-  add_dependencies(efeplan_server_front_door_tests efeplan-server)
-  gtest_discover_tests(efeplan_server_front_door_tests
-    PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
+  # The front door (server/src/front_door.cpp) over raw sockets: body limits,
+  # slow heads, admission control, connection limit, header tricks.
+  efeplan_server_process_tests(efeplan_server_front_door_tests front_door_test.cpp)
 endif()
