@@ -107,6 +107,7 @@ void BM_PlanStep(benchmark::State& state) {
   }
   double evals = 0;
   long n = 0;
+  std::string status;
   for (auto _ : state) {
     PlanResult r;
     const Status st = plan(sc.model, belief, sc.goal, agent.objective, sc.plan, r);
@@ -115,10 +116,11 @@ void BM_PlanStep(benchmark::State& state) {
       return;
     }
     evals += r.evaluations;
+    status = solver_status_name(r.solver_status);
     ++n;
   }
   state.counters["evaluations"] = evals / static_cast<double>(n);
-  state.SetLabel(name + (state.range(1) == 1 ? " mid-course" : " first step"));
+  state.SetLabel(name + (state.range(1) == 1 ? " mid-course " : " first step ") + status);
 }
 BENCHMARK(BM_PlanStep)->ArgsProduct({{0, 1, 2, 3}, {0, 1}})->Unit(benchmark::kMicrosecond);
 

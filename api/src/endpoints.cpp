@@ -255,11 +255,19 @@ json plan(const json& request, const Limits& limits) {
   json out = efe_response(res.efe, res.gradient);
   out["controls"] = res.controls;
   json solver = json::object();
-  solver["algorithm"] = detail::algorithm_wire_name(options.solver.algorithm);
+  solver["strategy"] = strategy_name(options.solver.strategy);
+  solver["algorithm"] = detail::algorithm_wire_name(res.algorithm);
   solver["status"] = solver_status_name(res.solver_status);
-  solver["evaluations"] = res.evaluations;
-  solver["time_ms"] = res.time_ms;
   solver["converged"] = res.converged();
+  solver["projected_gradient_norm"] = res.projected_gradient_norm;
+  solver["gradient_tolerance"] = res.gradient_tolerance;
+  solver["curvature"] = curvature_name(res.curvature);
+  if (res.curvature != Curvature::kNotChecked) solver["min_curvature"] = res.min_curvature;
+  solver["evaluations"] = res.evaluations;
+  solver["starts"] = res.starts;
+  solver["local_solves"] = res.local_solves;
+  solver["escapes"] = res.escapes;
+  solver["time_ms"] = res.time_ms;
   solver["message"] = res.solver_message;
   out["solver"] = std::move(solver);
   if (detail::has_non_finite(out)) {

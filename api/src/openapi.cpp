@@ -105,7 +105,7 @@ constexpr const char* kDocument = R"json(
     "/v1/plan": {
       "post": {
         "tags": ["planning"], "operationId": "plan", "summary": "The MAP control sequence of Eq. (MAP)",
-        "description": "Minimises the EFE (or the MPC cost) over the control box with a gradient-based NLopt algorithm on the exact gradient. The response is the /v1/efe response for the returned plan plus `controls` and a solver report. The solver's best point is returned when it stops on its evaluation budget, its time limit or roundoff (`converged` false); 422 `plan_failed` when no usable point was found.",
+        "description": "Minimises the EFE (or the MPC cost) over the control box with gradient-based NLopt algorithms on the exact gradient; by default from several deterministic starts with a saddle-point escape (see SolverOptions). The response is the /v1/efe response for the returned plan plus `controls` and a solver report whose `status` is `converged` only when the box-constrained first-order conditions hold at the returned controls. The best plan found is returned when the search stops for another reason (the budget, the time limit, a stall, roundoff; `converged` false); 422 `plan_failed` when no usable point was found.",
         "requestBody": {"required": true, "content": {"application/json": {"schema": {"$ref": "#/components/schemas/PlanRequest"}}}},
         "responses": {
           "200": {"description": "The plan, its EFE breakdown and gradient, and the solver report",
@@ -412,23 +412,36 @@ constexpr const char* kDocument = R"json(
       },
       "SolverOptions": {
         "type": "object", "additionalProperties": false,
+        "description": "How the plan is searched for. The default strategy `auto` runs the local algorithm from several deterministic starts (the caller's initial_controls or zeros, the origin projected into the box, `starts` pseudo-random points of the box from a fixed seed), restarts it and falls back to other algorithms when it stops short of the first-order conditions, and checks the best plan's curvature (Lanczos on Hessian-vector products from differences of the exact gradient) to escape saddle points along directions of negative curvature. The same request gives the same plan, bit for bit, unless time_limit_ms cuts it short. `single` is one run of `algorithm` from the start, with NLopt's own stopping rules.",
         "properties": {
-          "algorithm": {"type": "string", "enum": ["LD_SLSQP", "LD_LBFGS", "LD_MMA", "LD_CCSAQ", "LD_TNEWTON", "LD_VAR2"], "default": "LD_SLSQP"},
-          "max_evaluations": {"type": "integer", "minimum": 1, "maximum": 100000, "default": 2000},
-          "relative_tolerance": {"type": "number", "minimum": 0, "default": 1e-8, "description": "On the objective (ftol_rel)"},
+          "strategy": {"type": "string", "enum": ["auto", "single"], "default": "auto"},
+          "algorithm": {"type": "string", "enum": ["LD_SLSQP", "LD_LBFGS", "LD_MMA", "LD_CCSAQ", "LD_TNEWTON", "LD_VAR2"], "default": "LD_LBFGS", "description": "The local NLopt algorithm (with `auto`: the first one tried from every start)"},
+          "max_evaluations": {"type": "integer", "minimum": 1, "maximum": 100000, "default": 2000, "description": "Objective evaluations for the whole strategy, a hard limit"},
+          "relative_tolerance": {"type": "number", "minimum": 0, "default": 1e-8, "description": "On the objective (ftol_rel) of each local run"},
           "absolute_tolerance": {"type": "number", "minimum": 0, "default": 0, "description": "On the objective (ftol_abs); 0 = off"},
           "x_tolerance": {"type": "number", "minimum": 0, "default": 0, "description": "Relative, on the controls (xtol_rel); 0 = off"},
-          "time_limit_ms": {"type": "number", "minimum": 0, "maximum": 60000, "default": 1000, "description": "Wall clock; 0 = none"}
+          "gradient_tolerance": {"type": "number", "minimum": 1e-14, "maximum": 1, "default": 1e-6, "description": "The first-order test behind `converged`: the projected gradient's largest component <= gradient_tolerance * max(1, |EFE|)"},
+          "time_limit_ms": {"type": "number", "minimum": 0, "maximum": 60000, "default": 1000, "description": "Wall clock for the whole strategy; 0 = none"},
+          "starts": {"type": "integer", "minimum": 0, "maximum": 64, "default": 6, "description": "`auto` only: pseudo-random starts beyond the caller's start and the origin"},
+          "max_escapes": {"type": "integer", "minimum": 0, "maximum": 16, "default": 4, "description": "`auto` only: negative-curvature escapes from the best plan"}
         }
       },
       "SolverReport": {
-        "type": "object", "required": ["algorithm", "status", "evaluations", "time_ms", "converged"],
+        "type": "object", "required": ["strategy", "algorithm", "status", "converged", "projected_gradient_norm", "gradient_tolerance", "curvature", "evaluations", "starts", "local_solves", "escapes", "time_ms"],
         "properties": {
-          "algorithm": {"type": "string"},
-          "status": {"type": "string", "enum": ["converged", "max_evaluations", "time_limit", "roundoff_limited", "objective_failed", "cancelled", "invalid_argument", "out_of_memory", "failure"]},
+          "strategy": {"type": "string", "enum": ["auto", "single"]},
+          "algorithm": {"type": "string", "description": "The local algorithm that found the returned plan"},
+          "status": {"$ref": "#/components/schemas/SolverStatus"},
+          "converged": {"type": "boolean", "description": "status == converged"},
+          "projected_gradient_norm": {"type": "number", "minimum": 0, "description": "The projected gradient's largest component at the returned controls u: max |g_i| over the components of the exact EFE gradient g, leaving out those whose control sits on a bound (within 1e-9 of the box's width) with -g_i pointing out of the box. Zero exactly at a first-order (KKT) point of the box-constrained problem"},
+          "gradient_tolerance": {"type": "number", "minimum": 0, "description": "The absolute tolerance the projected gradient was held to: gradient_tolerance * max(1, |EFE|)"},
+          "curvature": {"type": "string", "enum": ["not_checked", "minimum", "negative"], "description": "The second-order check over the controls not at a bound: `minimum` (no negative curvature), `negative` (negative curvature, and no step along it lowered the EFE), `not_checked` (the `single` strategy, no free control, or the budget)"},
+          "min_curvature": {"type": "number", "description": "The smallest Ritz value of the Hessian over the free controls, when checked"},
           "evaluations": {"type": "integer", "minimum": 0},
+          "starts": {"type": "integer", "minimum": 0},
+          "local_solves": {"type": "integer", "minimum": 0, "description": "NLopt runs, restarts and fallbacks included"},
+          "escapes": {"type": "integer", "minimum": 0, "description": "Negative-curvature escapes that lowered the EFE"},
           "time_ms": {"type": "number", "minimum": 0},
-          "converged": {"type": "boolean"},
           "message": {"type": "string"}
         }
       },
@@ -683,7 +696,8 @@ constexpr const char* kDocument = R"json(
           "limit": {"type": "integer"}, "offset": {"type": "integer"}, "total": {"type": "integer"}
         }
       },
-      "SolverStatus": {"type": "string", "enum": ["converged", "max_evaluations", "time_limit", "roundoff_limited", "objective_failed", "cancelled", "invalid_argument", "out_of_memory", "failure"]},
+      "SolverStatus": {"type": "string", "enum": ["converged", "max_evaluations", "time_limit", "roundoff_limited", "objective_failed", "cancelled", "invalid_argument", "out_of_memory", "failure", "stalled"],
+        "description": "converged: the box-constrained first-order conditions hold at the returned controls (projected_gradient_norm <= gradient_tolerance). max_evaluations: the evaluation budget ran out first; the best plan found is returned. time_limit: the wall-clock limit ran out first; the best plan found is returned. stalled: every local solver stopped (its tolerances, a failed line search) before the first-order conditions held; the best plan found is returned. roundoff_limited: NLopt could make no progress for roundoff; the best plan found is returned. objective_failed: an evaluation failed; the best plan before it is returned. failure: an unexpected error inside NLopt; the best plan found is returned. cancelled, invalid_argument, out_of_memory: no plan (never in a 200)."},
       "Trial": {
         "type": "object", "required": ["agent", "rep", "true_states", "observations", "controls", "estimates", "planned"],
         "properties": {

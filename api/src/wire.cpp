@@ -88,12 +88,18 @@ void to_json(json& j, const ControlBounds& b) {
 
 void to_json(json& j, const SolverOptions& s) {
   j = json::object();
+  j["strategy"] = strategy_name(s.strategy);
   j["algorithm"] = api::detail::algorithm_wire_name(s.algorithm);
   j["max_evaluations"] = s.max_evaluations;
   j["relative_tolerance"] = s.relative_tolerance;
   j["absolute_tolerance"] = s.absolute_tolerance;
   j["x_tolerance"] = s.x_tolerance;
+  j["gradient_tolerance"] = s.gradient_tolerance;
   j["time_limit_ms"] = s.time_limit_ms;
+  if (s.strategy == Strategy::kAuto) {
+    j["starts"] = s.starts;
+    j["max_escapes"] = s.max_escapes;
+  }
 }
 
 }  // namespace efeplan
@@ -103,6 +109,9 @@ namespace efeplan::api::detail {
 namespace {
 
 constexpr int kMaxSolverEvaluations = 100000;
+constexpr double kMinGradientTolerance = 1e-14;
+constexpr int kMaxStarts = 64;
+constexpr int kMaxEscapes = 16;
 constexpr double kMaxTimeLimitMs = 60000.0;
 
 std::string num(double v) { return json(v).dump(); }
@@ -459,10 +468,15 @@ ControlBounds parse_bounds(const Field& f, int du) {
 }
 
 SolverOptions parse_solver(const Field& f) {
-  f.allow_only({"algorithm", "max_evaluations", "relative_tolerance", "absolute_tolerance",
-                "x_tolerance", "time_limit_ms"},
+  f.allow_only({"strategy", "algorithm", "max_evaluations", "relative_tolerance",
+                "absolute_tolerance", "x_tolerance", "gradient_tolerance", "time_limit_ms",
+                "starts", "max_escapes"},
                "solver");
   SolverOptions s;
+  if (auto a = f.optional("strategy")) {
+    s.strategy =
+        a->choice<Strategy>({{"auto", Strategy::kAuto}, {"single", Strategy::kSingle}}, "strategy");
+  }
   if (auto a = f.optional("algorithm")) {
     s.algorithm = a->choice<Algorithm>({{"LD_SLSQP", Algorithm::kSLSQP},
                                         {"LD_LBFGS", Algorithm::kLBFGS},
@@ -479,6 +493,17 @@ SolverOptions parse_solver(const Field& f) {
   if (auto t = f.optional("absolute_tolerance")) s.absolute_tolerance = t->non_negative();
   if (auto t = f.optional("x_tolerance")) s.x_tolerance = t->non_negative();
   if (auto t = f.optional("time_limit_ms")) s.time_limit_ms = t->number_in(0, kMaxTimeLimitMs);
+  if (auto t = f.optional("gradient_tolerance")) {
+    s.gradient_tolerance = t->number_in(kMinGradientTolerance, 1.0);
+  }
+  if (auto t = f.optional("starts")) s.starts = static_cast<int>(t->integer(0, kMaxStarts));
+  if (auto t = f.optional("max_escapes")) {
+    s.max_escapes = static_cast<int>(t->integer(0, kMaxEscapes));
+  }
+  if (s.strategy == Strategy::kSingle && (f.optional("starts") || f.optional("max_escapes"))) {
+    reject(codes::kInvalidValue, "starts and max_escapes apply to the 'auto' strategy only",
+           f.optional("starts") ? f.path_to("starts") : f.path_to("max_escapes"));
+  }
   if (const Status st = s.validate(); !st.ok()) core_failure(st, f.path(), "invalid solver");
   return s;
 }

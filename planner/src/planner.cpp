@@ -92,10 +92,21 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
   }
 
   EfeObjective f(ev);
-  MinimizeResult mr = minimize(f, x0, lower, upper, options.solver, cancel);
+  // The default strategy's starts: the caller's (or zeros), the origin, and
+  // constant-control and uniform sequences over the control box.
+  MinimizeResult mr =
+      minimize(f, default_starts(x0, lower, upper, options.solver.starts, du), lower, upper,
+               options.solver, cancel);
   out.solver_status = mr.status;
   out.solver_message = mr.message;
   out.evaluations = mr.evaluations;
+  out.starts = mr.starts;
+  out.local_solves = mr.local_solves;
+  out.escapes = mr.escapes;
+  out.curvature = mr.curvature;
+  out.min_curvature = mr.min_curvature;
+  out.algorithm = mr.algorithm;
+  out.gradient_tolerance = mr.gradient_tolerance;
   if (mr.status == SolverStatus::kObjectiveFailed && !f.last_error().ok()) {
     out.solver_message = f.last_error().message;
   }
@@ -119,6 +130,14 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
   out.gradient.resize(T, du);
   for (int t = 0; t < T; ++t) {
     for (int j = 0; j < du; ++j) out.gradient(t, j) = g[idx(t, j)];
+  }
+  // The first-order measure of the returned plan, from this evaluation's
+  // gradient (the same point the solver reported on).
+  out.projected_gradient_norm = projected_gradient_norm(mr.x.data(), g.data(), lower.data(),
+                                                        upper.data(), static_cast<int>(n));
+  if (out.solver_status == SolverStatus::kConverged &&
+      !(out.projected_gradient_norm <= out.gradient_tolerance)) {
+    out.solver_status = SolverStatus::kStalled;  // never claim what does not hold
   }
   st = ev.breakdown(mr.x.data(), out.efe);
   if (!st.ok()) return st;

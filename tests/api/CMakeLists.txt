@@ -15,6 +15,7 @@ add_executable(efeplan-test-api
   runs_test.cpp
   openapi_test.cpp
   extremes_test.cpp
+  plan_strategy_test.cpp
 )
 target_include_directories(efeplan-test-api PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 target_link_libraries(efeplan-test-api PRIVATE efeplan::api GTest::gtest_main efeplan::warnings)

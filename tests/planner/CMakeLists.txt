@@ -14,6 +14,7 @@ set(EFEPLAN_PLANNER_TESTS
   planner
   simulation
   landscape
+  strategy
 )
 foreach(name IN LISTS EFEPLAN_PLANNER_TESTS)
   set(target efeplan-test-planner-${name})
@@ -24,6 +25,8 @@ foreach(name IN LISTS EFEPLAN_PLANNER_TESTS)
     DISCOVERY_MODE PRE_TEST
     PROPERTIES LABELS "planner" TIMEOUT 300)
 endforeach()
+# The strategy test runs the planning-quality benchmark's problems.
+target_include_directories(efeplan-test-planner-strategy PRIVATE ${PROJECT_SOURCE_DIR}/bench/plan_quality)
 
 # The paper's Monte Carlo claim (Section 5): slow, but still run by default.
 add_executable(efeplan-test-planner-paper-claim paper_claim_test.cpp)

@@ -115,8 +115,10 @@ bool within(const std::vector<double>& x, const std::vector<double>& lo,
   return true;
 }
 
+// One run of one algorithm: what these tests are about.
 SolverOptions options(Algorithm a) {
   SolverOptions o;
+  o.strategy = efeplan::Strategy::kSingle;
   o.algorithm = a;
   o.time_limit_ms = 0;
   o.max_evaluations = 5000;
@@ -301,7 +303,7 @@ TEST(Optimizer, NonFiniteObjectiveStopsPromptlyWithoutNaNControls) {
 // report for a broken problem is FAILURE. With an inconsistent gradient
 // (LBFGS's line search fails) or a badly scaled objective (SLSQP gives up
 // after one evaluation), minimize must return the best point seen with a
-// failure or roundoff status and throw nothing.
+// status that says it stopped short (stalled, roundoff) and throw nothing.
 class Inconsistent : public Recording {
  public:
   double scale = 1.0;
@@ -335,8 +337,14 @@ TEST(Optimizer, SolverFailureOrRoundoffKeepsTheBestPoint) {
     std::cout << "[optimizer] " << efeplan::algorithm_name(c.a) << " scale " << c.scale
               << " wrong gradient " << c.wrong << ": " << efeplan::solver_status_name(r.status)
               << " (" << r.message << "), " << f.calls << " evaluations\n";
-    if (r.status == SolverStatus::kFailure || r.status == SolverStatus::kRoundoffLimited)
+    // NLopt's FAILURE (a line search that cannot progress) is reported as
+    // "stalled": the run stopped short of the first-order conditions.
+    if (r.status == SolverStatus::kStalled || r.status == SolverStatus::kFailure ||
+        r.status == SolverStatus::kRoundoffLimited) {
       ++provoked;
+      EXPECT_GT(r.projected_gradient_norm, r.gradient_tolerance);
+    }
+    EXPECT_NE(r.status, SolverStatus::kConverged) << "an inconsistent problem cannot converge";
     if (r.status == SolverStatus::kRoundoffLimited) ++roundoff;
     EXPECT_NE(r.status, SolverStatus::kObjectiveFailed);
     ASSERT_TRUE(r.have_value);

@@ -35,6 +35,14 @@ struct PlanResult {
   std::string solver_message;
   int evaluations = 0;
   double time_ms = 0;
+  // The solver's report at the plan (see optimizer.hpp): the first-order
+  // measure and its tolerance, the second-order check, what was run.
+  double projected_gradient_norm = 0;
+  double gradient_tolerance = 0;
+  Curvature curvature = Curvature::kNotChecked;
+  double min_curvature = 0;
+  int starts = 0, local_solves = 0, escapes = 0;
+  Algorithm algorithm = Algorithm::kLBFGS;  // the local algorithm that found the plan
   [[nodiscard]] bool converged() const { return solver_status == SolverStatus::kConverged; }
 };
 
