@@ -91,15 +91,19 @@ BENCHMARK(BM_EfeGradient)
     ->ArgsProduct({{1}, {1, 10, 20, 50}, {2}})
     ->ArgsProduct({{1, 3}, {5}, {3, 4, 6}});
 
-// One planning step of the paper's experiment: args agent, and which belief
-// (0: the first step; 1: mid-course, the belief after 10 steps of an EFE2 trial).
+// One planning step of the paper's experiment: args agent, which belief
+// (0: the first step; 1: mid-course, the belief after 10 steps of an EFE2
+// trial), and the solver (0: the preset's single L-BFGS run from zeros, the
+// paper's; 1: the default strategy).
 void BM_PlanStep(benchmark::State& state) {
   const std::string name = kAgents[state.range(0)];
-  const Scenario sc = presets::kouw2024();
+  Scenario sc = presets::kouw2024();
+  const bool strategy_auto = state.range(2) == 1;
+  if (strategy_auto) sc.plan.solver.strategy = Strategy::kAuto;
   const Agent agent = presets::kouw2024_agent(name);
   Gaussian belief = sc.initial_belief;
   if (state.range(1) == 1) {
-    Scenario s10 = sc;
+    Scenario s10 = presets::kouw2024();
     s10.steps = 10;
     Trial tr;
     simulate_trial(s10, presets::kouw2024_agent("EFE2"), 7, tr);
@@ -120,14 +124,17 @@ void BM_PlanStep(benchmark::State& state) {
     ++n;
   }
   state.counters["evaluations"] = evals / static_cast<double>(n);
-  state.SetLabel(name + (state.range(1) == 1 ? " mid-course " : " first step ") + status);
+  state.SetLabel(name + (state.range(1) == 1 ? " mid-course " : " first step ") +
+                 (strategy_auto ? "auto " : "single ") + status);
 }
-BENCHMARK(BM_PlanStep)->ArgsProduct({{0, 1, 2, 3}, {0, 1}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_PlanStep)->ArgsProduct({{0, 1, 2, 3}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond);
 
 // The paper's experiment: repetitions x (EFE1, EFE2, EFER) x 30 steps on
-// every core. arg: repetitions.
+// every core. args: repetitions, and the solver (0: the preset's, 1: the
+// default strategy).
 void BM_Experiment(benchmark::State& state) {
-  const Scenario sc = presets::kouw2024();
+  Scenario sc = presets::kouw2024();
+  if (state.range(1) == 1) sc.plan.solver.strategy = Strategy::kAuto;
   const auto agents = presets::kouw2024_agents();
   MonteCarloOptions opt;
   opt.repetitions = static_cast<int>(state.range(0));
@@ -143,7 +150,11 @@ void BM_Experiment(benchmark::State& state) {
   }
   state.counters["planning_steps"] = static_cast<double>(opt.repetitions * 3 * sc.steps);
 }
-BENCHMARK(BM_Experiment)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_Experiment)
+    ->ArgsProduct({{10, 100}, {0, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 // Figure 2: 100 x 100 grid x 4 objectives (arg: points per axis).
 void BM_Landscape(benchmark::State& state) {

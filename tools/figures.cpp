@@ -11,8 +11,13 @@ namespace {
 
 using namespace efeplan;
 
+// The planning strategy of the experiments: the preset's (the paper's single
+// L-BFGS run) unless --strategy auto is given.
+Strategy g_strategy = Strategy::kSingle;
+
 bool experiment(const std::string& dir, bool wrap) {
-  const Scenario sc = presets::kouw2024();
+  Scenario sc = presets::kouw2024();
+  sc.plan.solver.strategy = g_strategy;
   std::vector<Agent> agents = presets::kouw2024_agents();
   for (Agent& a : agents) a.objective.wrap_angles = wrap;
   MonteCarloOptions opt;
@@ -91,7 +96,16 @@ bool landscape(const std::string& dir, bool wrap) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const std::string dir = argc > 1 ? argv[1] : ".";
+  // efeplan-figures [DIR] [--strategy auto|single]
+  std::string dir = ".";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--strategy" && i + 1 < argc) {
+      g_strategy = std::string(argv[++i]) == "auto" ? Strategy::kAuto : Strategy::kSingle;
+    } else {
+      dir = a;
+    }
+  }
   if (!experiment(dir, false) || !experiment(dir, true) || !landscape(dir, false) ||
       !landscape(dir, true)) {
     return 1;

@@ -760,9 +760,10 @@ MinimizeResult minimize(ObjectiveFunction& f, const std::vector<std::vector<doub
       if (std::find(starts.begin(), starts.end(), c) == starts.end()) starts.push_back(std::move(c));
     }
     // Screening: every start gets a short run of the local algorithm; the
-    // two lowest are then solved to the first-order conditions (a restart and
-    // the fallbacks when they stop short). With one or two starts, each is
-    // solved in full.
+    // first start (the caller's) and the two lowest others are then solved
+    // to the first-order conditions (a restart and the fallbacks when they
+    // stop short), so the result is never behind a full run from the
+    // caller's start. With one or two starts, each is solved in full.
     const bool screen = starts.size() > 2;
     const int screen_cap = std::max(10, 2 * static_cast<int>(n));
     std::vector<Point> found;
@@ -776,9 +777,14 @@ MinimizeResult minimize(ObjectiveFunction& f, const std::vector<std::vector<doub
       ++r.starts;
       if (p.have) found.push_back(std::move(p));
     }
-    std::stable_sort(found.begin(), found.end(),
+    // found[0] is the caller's start (when it could be evaluated): it stays
+    // first, the others are ordered by their screened value.
+    const bool first_is_x0 = !found.empty() && !starts.empty() && r.starts > 0 &&
+                             found.size() == static_cast<size_t>(r.starts);
+    std::stable_sort(found.begin() + (first_is_x0 ? 1 : 0), found.end(),
                      [](const Point& a, const Point& b) { return a.f < b.f; });
-    const size_t keep = screen ? std::min<size_t>(2, found.size()) : found.size();
+    const size_t keep = screen ? std::min<size_t>(first_is_x0 ? 3 : 2, found.size())
+                               : found.size();
     for (size_t k = 0; k < keep; ++k) {
       Point p = std::move(found[k]);
       if (screen && p.end != End::kFirstOrder && !ev.stopped()) {

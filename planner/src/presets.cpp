@@ -38,6 +38,10 @@ Scenario kouw2024() {
   s.steps = 30;
   s.plan.horizon = 5;
   s.plan.bounds = ControlBounds::symmetric(2, 1.0);
+  // The paper's solver: one bound-constrained quasi-Newton run from zeros
+  // each step (the companion code's), so the published numbers reproduce;
+  // runs may ask for the default strategy ("solver": {"strategy": "auto"}).
+  s.plan.solver.strategy = Strategy::kSingle;
   s.plan.solver.algorithm = Algorithm::kLBFGS;
   s.plan.solver.max_evaluations = 1000;
   s.plan.solver.relative_tolerance = 1e-8;
