@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # libFuzzer runs of efeplan's fuzz harnesses (tests/fuzz/README.md).
 #
-#   scripts/fuzz.sh [--short] [--merge] [--runs N] [request|core ...]
+#   scripts/fuzz.sh [--short] [--merge] [--runs N] [request|core|head ...]
 #
 # Configures and builds build/fuzz with clang-14 (-DEFEPLAN_FUZZ=ON: ASan,
 # UBSan, coverage), then runs each harness on a temporary copy of its
@@ -28,13 +28,13 @@ while [[ $# -gt 0 ]]; do
     --merge) merge=1 ;;
     --runs) runs=$2; shift ;;
     --runs=*) runs=${1#--runs=} ;;
-    request|core) harnesses+=("$1") ;;
+    request|core|head) harnesses+=("$1") ;;
     -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) echo "fuzz.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
   shift
 done
-[[ ${#harnesses[@]} -gt 0 ]] || harnesses=(request core)
+[[ ${#harnesses[@]} -gt 0 ]] || harnesses=(request core head)
 
 # The toolchain: clang-14 and the libFuzzer runtime (libclang-rt-14-dev).
 if ! command -v clang++-14 >/dev/null || ! command -v clang-14 >/dev/null; then

@@ -11,6 +11,8 @@ add_library(efeplan_server_core STATIC
   src/metrics.cpp
   src/static_files.cpp
   src/config.cpp
+  src/http_head.cpp
+  src/admission.cpp
 )
 add_library(efeplan::server_core ALIAS efeplan_server_core)
 target_include_directories(efeplan_server_core PUBLIC

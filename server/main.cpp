@@ -82,6 +82,14 @@ int serve(const Config& config, const sigset_t& signals) {
   door.max_connections = config.max_connections;
   door.max_inflight = config.max_inflight;
   door.max_queued = config.max_queued;
+  door.queue_target = std::chrono::milliseconds(config.queue_target_ms);
+  door.queue_interval = std::chrono::milliseconds(config.queue_interval_ms);
+  door.policy.api_key = config.api_key;
+  door.policy.allowed_hosts = split_list(config.allowed_hosts);
+  // The name the server was told to listen on is its own.
+  door.policy.allowed_hosts.push_back(split_list(config.host).empty() ? std::string()
+                                                                       : split_list(config.host)[0]);
+  door.policy.allowed_origins = split_list(config.allowed_origins);
   door.header_timeout = std::chrono::milliseconds(config.header_timeout_ms);
   door.request_timeout = std::chrono::milliseconds(config.request_timeout_ms);
   door.keep_alive_max = config.keep_alive_max;
@@ -91,6 +99,7 @@ int serve(const Config& config, const sigset_t& signals) {
                               std::string_view code, std::string_view request_id) {
     routes.front_door_answered(method, path, status, code, request_id);
   };
+  events.cut_off = [&metrics](std::string_view route) { metrics.observe_cut_off(route); };
   HttpServer http(door, std::move(events));
   routes.set_front_door_stats([&http] { return http.front_door_stats(); });
   routes.install(http);
@@ -103,7 +112,11 @@ int serve(const Config& config, const sigset_t& signals) {
       return 1;
     }
   } else if (!http.bind_to_port(config.host, port)) {
-    note("efeplan-server: cannot bind " + config.host + ":" + std::to_string(port));
+    // Without SO_REUSEPORT (http.hpp) a port another server listens on
+    // cannot be bound: say so rather than split requests between the two.
+    note("efeplan-server: cannot listen on " + config.host + ":" + std::to_string(port) +
+         ": the address is in use (is another efeplan-server or another program listening "
+         "there?) or cannot be bound; pick another --port");
     return 1;
   }
   if (!http.set_backlog(1024)) note("efeplan-server: could not widen the accept queue");

@@ -40,11 +40,11 @@ cleanup() {
 trap cleanup EXIT
 mkdir -p "$tmp/web"
 
-# Every wrk connection is admitted (--max-queued): this measures throughput
-# and latency; tests/hardening/overload.sh measures the refusals beyond the
-# default admission limit.
+# The server's default flags: admission by queueing delay serves every
+# closed-loop wrk connection (bench/wrk/closed_loop.sh sweeps 1 to 256);
+# tests/hardening/overload.sh measures the refusals under open-loop overload.
 "$bin" --host 127.0.0.1 --port 0 --db "$tmp/bench.db" --web-root "$tmp/web" \
-  --max-queued "$conns" >"$tmp/server.out" 2>"$tmp/server.err" &
+  >"$tmp/server.out" 2>"$tmp/server.err" &
 pid=$!
 port=""
 for _ in $(seq 300); do

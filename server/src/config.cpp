@@ -64,9 +64,30 @@ const std::vector<Option>& options() {
        "0: one per CPU the affinity mask allows (default 0)",
        [](Config& c, const std::string&, long long v) { c.max_inflight = static_cast<int>(v); }},
       {"max-queued", "EFEPLAN_MAX_QUEUED", Kind::kInt, 0, 100000,
-       "compute requests that may wait for --max-inflight; beyond, 503 with Retry-After "
-       "at once (default: as many as --max-inflight)",
+       "optional: compute requests that may wait for --max-inflight, beyond which 503 with "
+       "Retry-After at once (default: no count limit; --queue-target-ms decides, and "
+       "--max-connections bounds the queue)",
        [](Config& c, const std::string&, long long v) { c.max_queued = static_cast<int>(v); }},
+      {"queue-target-ms", "EFEPLAN_QUEUE_TARGET_MS", Kind::kInt, 1, 600000,
+       "queueing delay a compute request may see; when every compute request has waited "
+       "longer for --queue-interval-ms, new ones get 503 with Retry-After (default 100)",
+       [](Config& c, const std::string&, long long v) {
+         c.queue_target_ms = static_cast<int>(v);
+       }},
+      {"queue-interval-ms", "EFEPLAN_QUEUE_INTERVAL_MS", Kind::kInt, 1, 600000,
+       "how long waits may stay over --queue-target-ms before compute requests are "
+       "refused: bursts shorter than this are queued, not refused (default 500)",
+       [](Config& c, const std::string&, long long v) {
+         c.queue_interval_ms = static_cast<int>(v);
+       }},
+      {"allowed-hosts", "EFEPLAN_ALLOWED_HOSTS", Kind::kString, 0, 0,
+       "comma-separated host names served besides IP addresses, localhost, *.localhost "
+       "and --host; others get 421 (DNS rebinding); '*' serves any",
+       [](Config& c, const std::string& v, long long) { c.allowed_hosts = v; }},
+      {"allowed-origins", "EFEPLAN_ALLOWED_ORIGINS", Kind::kString, 0, 0,
+       "comma-separated origins (scheme://host[:port]) whose pages may send requests "
+       "besides the server's own; others get 403 (cross-site requests); '*' allows any",
+       [](Config& c, const std::string& v, long long) { c.allowed_origins = v; }},
       {"header-timeout-ms", "EFEPLAN_HEADER_TIMEOUT_MS", Kind::kInt, 100, 3600000,
        "time for a request's line and headers to arrive, from its first byte; then 408 "
        "(default 10000)",
@@ -230,7 +251,6 @@ ParseResult parse_config(const std::vector<std::string>& args,
   if (c.max_inflight == 0) {
     c.max_inflight = usable_cpus();
   }
-  if (c.max_queued < 0) c.max_queued = c.max_inflight;
   if (c.db.empty()) {
     result.exit_code = 2;
     result.output = "efeplan-server: --db must not be empty\n";
@@ -250,7 +270,12 @@ std::string describe(const Config& c) {
       << "  threads         " << c.threads << "\n"
       << "  max-connections " << c.max_connections << "\n"
       << "  max-inflight    " << c.max_inflight << "\n"
-      << "  max-queued      " << c.max_queued << "\n"
+      << "  max-queued      "
+      << (c.max_queued < 0 ? std::string("no count limit") : std::to_string(c.max_queued)) << "\n"
+      << "  queue-target-ms " << c.queue_target_ms << "\n"
+      << "  queue-interval-ms " << c.queue_interval_ms << "\n"
+      << "  allowed-hosts   " << (c.allowed_hosts.empty() ? "(IP addresses, localhost, --host)" : c.allowed_hosts) << "\n"
+      << "  allowed-origins " << (c.allowed_origins.empty() ? "(the server's own)" : c.allowed_origins) << "\n"
       << "  header-timeout-ms  " << c.header_timeout_ms << "\n"
       << "  request-timeout-ms " << c.request_timeout_ms << "\n"
       << "  workers         " << c.workers << "\n"
@@ -265,6 +290,23 @@ std::string describe(const Config& c) {
       << "  shutdown-timeout-ms " << c.shutdown_timeout_ms << "\n"
       << "  access-log      " << (c.access_log ? "on" : "off") << "\n";
   return out.str();
+}
+
+std::vector<std::string> split_list(const std::string& text) {
+  std::vector<std::string> out;
+  std::size_t i = 0;
+  while (i <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', i), text.size());
+    std::string item = text.substr(i, comma - i);
+    while (!item.empty() && (item.front() == ' ' || item.front() == '\t')) item.erase(0, 1);
+    while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.pop_back();
+    for (char& ch : item) {
+      if (ch >= 'A' && ch <= 'Z') ch = static_cast<char>(ch - 'A' + 'a');
+    }
+    if (!item.empty()) out.push_back(item);
+    i = comma + 1;
+  }
+  return out;
 }
 
 int usable_cpus() {

@@ -1,6 +1,7 @@
-// The front door (see front_door.hpp): an epoll reactor that holds
-// connections while requests arrive, admission control for compute
-// requests, and deadline-bounded streams for the worker threads.
+// The front door (see front_door.hpp): an epoll reactor that owns
+// connections in an explicit state machine, reads whole requests (heads and
+// bodies) before a worker sees them, admits compute requests by queueing
+// delay, and writes what a worker's response left over.
 #include "efeplan/server/front_door.hpp"
 
 #include <fcntl.h>
@@ -12,7 +13,7 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <charconv>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 #include <unordered_map>
@@ -28,36 +29,30 @@ using Clock = std::chrono::steady_clock;
 // How long a connection answered for the last time may keep sending.
 constexpr std::chrono::milliseconds kLinger{2000};
 
-// Milliseconds until `t`, clamped to [0, cap] for poll().
-int ms_until(Clock::time_point t, int cap) {
-  const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(t - Clock::now()).count();
-  if (left <= 0) return 0;
-  return static_cast<int>(std::min<long long>(left, cap));
+// The connection a worker thread is serving (for write_access_line).
+thread_local FrontDoor::Connection* t_serving = nullptr;
+
+std::mutex& log_mutex() {
+  static std::mutex m;
+  return m;
 }
 
-bool iequals(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    const auto x = static_cast<unsigned char>(a[i]);
-    const auto y = static_cast<unsigned char>(b[i]);
-    if (std::tolower(x) != std::tolower(y)) return false;
-  }
-  return true;
-}
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) {
-    s.remove_suffix(1);
-  }
-  return s;
+void write_log(std::string_view text) {
+  std::lock_guard lock(log_mutex());
+  std::fwrite(text.data(), 1, text.size(), stderr);
 }
 
 const char* reason_phrase(int status) {
   switch (status) {
     case 400: return "Bad Request";
+    case 401: return "Unauthorized";
+    case 403: return "Forbidden";
+    case 404: return "Not Found";
     case 408: return "Request Timeout";
     case 413: return "Payload Too Large";
+    case 414: return "URI Too Long";
+    case 415: return "Unsupported Media Type";
+    case 421: return "Misdirected Request";
     case 431: return "Request Header Fields Too Large";
     case 501: return "Not Implemented";
     case 503: return "Service Unavailable";
@@ -89,7 +84,7 @@ void set_nonblocking(int fd) {
 }
 
 // Writes all of `data` without blocking; false if the socket would block or
-// failed (the caller closes it: these are small error responses).
+// failed (the caller closes it: these are small responses).
 bool send_now(int fd, std::string_view data) {
   while (!data.empty()) {
     const ssize_t n = ::send(fd, data.data(), data.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
@@ -103,14 +98,22 @@ bool send_now(int fd, std::string_view data) {
   return true;
 }
 
-// Headers that cpp-httplib adds to every request itself, from the socket; a
-// client's copy would be found first and shadow the real value.
-bool is_reserved_header(std::string_view name) {
-  return iequals(name, "REMOTE_ADDR") || iequals(name, "REMOTE_PORT") ||
-         iequals(name, "LOCAL_ADDR") || iequals(name, "LOCAL_PORT");
+// The access-log line of a response cut off at the write deadline.
+std::string cut_off_line(std::string line, std::size_t sent, std::size_t total) {
+  if (!line.empty() && line.back() == '\n') line.pop_back();
+  line += " cut_off sent=" + std::to_string(sent) + "/" + std::to_string(total) + "\n";
+  return line;
 }
 
 }  // namespace
+
+void write_access_line(const std::string& line) {
+  if (t_serving != nullptr) {
+    t_serving->access_line += line;
+    return;
+  }
+  write_log(line);
+}
 
 std::string front_door_error_body(std::string_view code, std::string_view message,
                                   std::string_view request_id) {
@@ -132,60 +135,56 @@ bool is_compute_request(std::string_view method, std::string_view path) {
 
 // ---------------------------------------------------------------- streams
 
-ssize_t FrontDoor::Connection::read(char* out, std::size_t size) {
-  if (consumed < buffer.size()) {
-    const std::size_t n = std::min(size, buffer.size() - consumed);
-    std::memcpy(out, buffer.data() + consumed, n);
-    consumed += n;
-    return static_cast<ssize_t>(n);
-  }
-  for (;;) {
-    const int wait = ms_until(read_deadline, 1000);
-    if (wait == 0 && Clock::now() >= read_deadline) return -1;
-    pollfd p{fd, POLLIN, 0};
-    const int r = ::poll(&p, 1, wait);
-    if (r < 0 && errno != EINTR) return -1;
-    if (r <= 0) continue;
-    const ssize_t n = ::recv(fd, out, size, 0);
-    if (n >= 0) return n;
-    if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) return -1;
-  }
+ssize_t FrontDoor::Connection::read(char* dst, std::size_t size) {
+  // The whole request is in memory; past it is the end of this request.
+  const std::size_t n = std::min(size, request.size() - request_pos);
+  std::memcpy(dst, request.data() + request_pos, n);
+  request_pos += n;
+  return static_cast<ssize_t>(n);
 }
 
 ssize_t FrontDoor::Connection::write(const char* data, std::size_t size) {
-  for (;;) {
-    const ssize_t n = ::send(fd, data, size, MSG_NOSIGNAL);
-    if (n >= 0) return n;
-    if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) return -1;
-    const int wait = ms_until(write_deadline, 1000);
-    if (wait == 0 && Clock::now() >= write_deadline) return -1;
-    pollfd p{fd, POLLOUT, 0};
-    if (::poll(&p, 1, wait) < 0 && errno != EINTR) return -1;
+  response_bytes += size;
+  std::size_t done = 0;
+  if (out_pos == out.size()) {  // nothing kept: try the socket
+    while (done < size) {
+      const ssize_t n = ::send(fd, data + done, size - done, MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n > 0) {
+        done += static_cast<std::size_t>(n);
+        sent_bytes += static_cast<std::size_t>(n);
+        continue;
+      }
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
+      return -1;  // the client is gone
+    }
   }
-}
-
-bool FrontDoor::Connection::readable() {
-  if (consumed < buffer.size()) return true;
-  pollfd p{fd, POLLIN, 0};
-  return ::poll(&p, 1, ms_until(read_deadline, 10000)) > 0;
-}
-
-bool FrontDoor::Connection::writable() const {
-  pollfd p{fd, POLLOUT, 0};
-  return ::poll(&p, 1, ms_until(write_deadline, 10000)) > 0;
+  if (done < size) {
+    if (out_pos > 0 && out_pos == out.size()) {
+      out.clear();
+      out_pos = 0;
+    }
+    out.append(data + done, size - done);
+  }
+  return static_cast<ssize_t>(size);
 }
 
 // ---------------------------------------------------------------- set-up
 
 FrontDoor::FrontDoor(FrontDoorOptions options, FrontDoorEvents events, ServeFn serve)
-    : options_(options), events_(std::move(events)), serve_(std::move(serve)) {
+    : options_(std::move(options)),
+      events_(std::move(events)),
+      serve_(std::move(serve)),
+      admission_(options_.queue_target, options_.queue_interval) {
   options_.threads = std::max(options_.threads, 1);
   options_.max_inflight = std::max(options_.max_inflight, 1);
-  options_.max_queued = std::max(options_.max_queued, 0);
   // One thread always stays free of compute requests for /healthz and reads.
   if (options_.threads > 1) {
     options_.max_inflight = std::min(options_.max_inflight, options_.threads - 1);
   }
+  options_.policy.max_body = options_.max_body;
+  limits_.max_head = options_.max_head;
+  limits_.max_body = options_.max_body;
   epoll_fd_ = ::epoll_create1(EPOLL_CLOEXEC);
   wake_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (epoll_fd_ < 0 || wake_fd_ < 0) throw std::runtime_error("front door: epoll/eventfd failed");
@@ -213,10 +212,9 @@ void FrontDoor::wake_reactor() const {
 
 void FrontDoor::shutdown() {
   std::call_once(shutdown_once_, [this] {
-    stopping_ = true;
-    wake_reactor();
-    if (reactor_.joinable()) reactor_.join();
     {
+      // Workers finish what they hold, then stop; their connections come
+      // back to the reactor, which writes what is left and closes.
       std::lock_guard lock(ready_mutex_);
       workers_stop_ = true;
     }
@@ -224,6 +222,9 @@ void FrontDoor::shutdown() {
     for (auto& t : workers_) {
       if (t.joinable()) t.join();
     }
+    stopping_ = true;
+    wake_reactor();
+    if (reactor_.joinable()) reactor_.join();
   });
 }
 
@@ -233,6 +234,7 @@ FrontDoor::Stats FrontDoor::stats() const {
   std::lock_guard lock(ready_mutex_);
   s.compute_running = compute_running_;
   s.compute_waiting = static_cast<int64_t>(compute_.size());
+  s.refusing = admission_.refusing();
   return s;
 }
 
@@ -242,7 +244,8 @@ void FrontDoor::adopt(int fd) {
     const std::string id = make_request_id("");
     const std::string body = front_door_error_body(
         stopping_ ? "shutting_down" : "too_many_connections",
-        stopping_ ? "the server is stopping" : "the server has too many open connections; retry later",
+        stopping_ ? "the server is stopping"
+                  : "the server has too many open connections (--max-connections); retry later",
         id);
     const std::string head = "HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\n"
                              "Retry-After: 1\r\nX-Request-Id: " + id +
@@ -257,16 +260,12 @@ void FrontDoor::adopt(int fd) {
   ++open_;
   auto c = std::make_unique<Connection>();
   c->fd = fd;
-  c->reading = true;  // a new connection must send its head in time
+  c->state = State::kHead;  // a new connection must send its head in time
   c->deadline = Clock::now() + options_.header_timeout;
   to_reactor(std::move(c));
 }
 
 void FrontDoor::to_reactor(std::unique_ptr<Connection> c) {
-  if (stopping_) {
-    close_connection(std::move(c));
-    return;
-  }
   {
     std::lock_guard lock(incoming_mutex_);
     incoming_.push_back(std::move(c));
@@ -274,26 +273,43 @@ void FrontDoor::to_reactor(std::unique_ptr<Connection> c) {
   wake_reactor();
 }
 
+void FrontDoor::watch(Connection& c, uint32_t events) const {
+  epoll_event ev{};
+  ev.events = events;
+  ev.data.fd = c.fd;
+  if (::epoll_ctl(epoll_fd_, EPOLL_CTL_MOD, c.fd, &ev) != 0) {
+    ::epoll_ctl(epoll_fd_, EPOLL_CTL_ADD, c.fd, &ev);
+  }
+}
+
+void FrontDoor::unwatch(Connection& c) const { ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c.fd, nullptr); }
+
 void FrontDoor::close_connection(std::unique_ptr<Connection> c) {
   if (!c || c->fd < 0) return;
+  unwatch(*c);
   ::shutdown(c->fd, SHUT_RDWR);
   ::close(c->fd);
   c->fd = -1;
   --open_;
 }
 
-void FrontDoor::linger(std::unique_ptr<Connection> c) {
-  if (!c || c->fd < 0) return;
+std::unique_ptr<FrontDoor::Connection> FrontDoor::linger(std::unique_ptr<Connection> c) {
+  if (!c || c->fd < 0) return nullptr;
   if (stopping_ || c->eof) {
     close_connection(std::move(c));
-    return;
+    return nullptr;
   }
   ::shutdown(c->fd, SHUT_WR);
-  c->draining = true;
-  c->buffer.clear();
-  c->buffer.shrink_to_fit();
+  c->state = State::kLinger;
+  c->in.clear();
+  c->in.shrink_to_fit();
+  c->body.clear();
+  c->body.shrink_to_fit();
+  c->request.clear();
+  c->request.shrink_to_fit();
   c->deadline = Clock::now() + kLinger;
-  to_reactor(std::move(c));
+  watch(*c, EPOLLIN | EPOLLRDHUP);
+  return c;
 }
 
 void FrontDoor::answer(Connection& c, int status, std::string_view code, std::string_view message,
@@ -307,201 +323,204 @@ void FrontDoor::answer(Connection& c, int status, std::string_view code, std::st
   out += "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n";
   out += body;
   if (!send_now(c.fd, out)) c.eof = true;  // could not write: close it
-  if (events_.answered) events_.answered(c.method, c.path, status, code, id);
+  if (events_.answered) {
+    // The path without the query string (which may hold anything secret).
+    const std::string path = c.head.target.substr(0, std::min<std::size_t>(
+                                                         c.head.target.find('?'), 512));
+    events_.answered(c.head.method, path, status, code, id);
+  }
 }
 
-// ---------------------------------------------------------------- the head
+std::unique_ptr<FrontDoor::Connection> FrontDoor::refuse(std::unique_ptr<Connection> c,
+                                                          const HeadError& e) {
+  answer(*c, e.status, e.code, e.message, false, e.extra_headers);
+  return linger(std::move(c));
+}
 
-FrontDoor::Head FrontDoor::examine(Connection& c) {
-  // Blank lines before a request line are ignored (RFC 9112, 2.2).
-  std::size_t start = 0;
-  while (start < c.buffer.size() && (c.buffer[start] == '\r' || c.buffer[start] == '\n')) ++start;
-  if (start > 0) c.buffer.erase(0, start);
-  if (c.buffer.empty()) return Head::kIncomplete;
-  if (!c.reading) {
-    c.reading = true;
-    c.deadline = Clock::now() + options_.header_timeout;
+void FrontDoor::reset_for_next(Connection& c) const {
+  c.state = State::kIdle;
+  c.head = RequestHead{};
+  c.path.clear();
+  c.compute = false;
+  c.chunks.reset();
+  c.body.clear();
+  c.continue_sent = false;
+  c.request.clear();
+  c.request_pos = 0;
+  c.out.clear();
+  c.out_pos = 0;
+  c.response_bytes = 0;
+  c.sent_bytes = 0;
+  c.close_after = false;
+  c.access_line.clear();
+  c.route.clear();
+  ++c.served;
+  c.deadline = Clock::now() + options_.keep_alive_timeout;
+}
+
+// ---------------------------------------------------------------- reading
+
+void FrontDoor::read_available(Connection& c) const {
+  // Enough for any one request; pipelined ones beyond wait in the socket.
+  const std::size_t cap = options_.max_head + options_.max_body + 65536;
+  char chunk[16384];
+  while (c.in.size() < cap) {
+    const ssize_t r = ::recv(c.fd, chunk, sizeof chunk, 0);
+    if (r > 0) {
+      c.in.append(chunk, static_cast<std::size_t>(r));
+      if (static_cast<std::size_t>(r) < sizeof chunk) break;
+      continue;
+    }
+    if (r == 0) {
+      c.eof = true;
+      break;
+    }
+    if (errno == EINTR) continue;
+    if (errno != EAGAIN && errno != EWOULDBLOCK) c.eof = true;
+    break;
   }
-  if (!c.head_done) {
-    // End of the head: an empty line.
-    std::size_t end = std::string::npos;
-    for (std::size_t i = c.buffer.find('\n'); i != std::string::npos;
-         i = c.buffer.find('\n', i + 1)) {
-      if (i + 1 < c.buffer.size() && c.buffer[i + 1] == '\n') {
-        end = i + 2;
+}
+
+std::unique_ptr<FrontDoor::Connection> FrontDoor::advance(std::unique_ptr<Connection> c) {
+  for (;;) {
+    switch (c->state) {
+      case State::kIdle:
+      case State::kHead: {
+        if (c->in.empty()) {
+          if (c->eof) {
+            close_connection(std::move(c));
+            return nullptr;
+          }
+          return c;
+        }
+        if (c->state == State::kIdle) {
+          c->state = State::kHead;
+          c->deadline = Clock::now() + options_.header_timeout;
+        }
+        HeadParse p = parse_head(c->in, limits_);
+        if (p.status == HeadStatus::kIncomplete) {
+          if (c->eof) {  // the client left before sending a whole head
+            close_connection(std::move(c));
+            return nullptr;
+          }
+          return c;
+        }
+        if (p.status == HeadStatus::kError) return refuse(std::move(c), p.error);
+        c->head = std::move(p.head);
+        if (auto e = check_head(c->head, options_.policy, c->path)) {
+          return refuse(std::move(c), *e);
+        }
+        c->in.erase(0, c->head.head_size);
+        c->compute = is_compute_request(c->head.method, c->path);
+        c->state = c->head.chunked ? State::kChunked : State::kBody;
+        c->deadline = Clock::now() + options_.request_timeout;
+        const bool body_here = c->head.chunked ? !c->in.empty()
+                                               : c->in.size() >= c->head.content_length;
+        if (c->head.expect_continue && !body_here && !c->continue_sent) {
+          c->continue_sent = true;
+          if (!send_now(c->fd, "HTTP/1.1 100 Continue\r\n\r\n")) {
+            close_connection(std::move(c));
+            return nullptr;
+          }
+        }
         break;
       }
-      if (i + 2 < c.buffer.size() && c.buffer[i + 1] == '\r' && c.buffer[i + 2] == '\n') {
-        end = i + 3;
+      case State::kBody: {
+        const auto length = static_cast<std::size_t>(c->head.content_length);
+        if (c->in.size() < length) {
+          if (c->eof) {
+            close_connection(std::move(c));
+            return nullptr;
+          }
+          return c;
+        }
+        c->body.assign(c->in, 0, length);
+        c->in.erase(0, length);
+        c->state = State::kQueued;
         break;
       }
-    }
-    if (end == std::string::npos && c.buffer.size() <= options_.max_head) {
-      return Head::kIncomplete;
-    }
-    if (end == std::string::npos || end > options_.max_head) {
-      answer(c, 431, "header_too_large",
-             "the request line and headers are over " + std::to_string(options_.max_head) + " bytes",
-             false);
-      return Head::kClose;
-    }
-
-    // The request line.
-    const std::string_view head(c.buffer.data(), end);
-    const std::size_t line_end = head.find('\n');
-    const std::string_view line = trim(head.substr(0, line_end));
-    const std::size_t sp1 = line.find(' ');
-    const std::size_t sp2 = sp1 == std::string_view::npos ? sp1 : line.find(' ', sp1 + 1);
-    c.method.clear();
-    c.path.clear();
-    if (sp1 != std::string_view::npos) {
-      c.method = std::string(line.substr(0, std::min<std::size_t>(sp1, 16)));
-      std::string_view target = line.substr(sp1 + 1, sp2 == std::string_view::npos
-                                                           ? std::string_view::npos
-                                                           : sp2 - sp1 - 1);
-      target = target.substr(0, target.find('?'));
-      c.path = std::string(target.substr(0, 512));
-    }
-
-    // The headers the front door needs.
-    bool has_length = false;
-    bool chunked = false;
-    bool other_coding = false;
-    bool expect_continue = false;
-    int authorizations = 0;
-    int hosts = 0;
-    std::size_t expect_begin = 0;
-    std::size_t expect_end = 0;
-    unsigned long long length = 0;
-    std::size_t pos = line_end + 1;
-    while (pos < end) {
-      std::size_t eol = head.find('\n', pos);
-      if (eol == std::string_view::npos) eol = end;
-      const std::string_view h = head.substr(pos, eol - pos);
-      const std::size_t colon = h.find(':');
-      if (colon != std::string_view::npos) {
-        const std::string_view name = trim(h.substr(0, colon));
-        const std::string_view value = trim(h.substr(colon + 1));
-        if (is_reserved_header(name)) {
-          answer(c, 400, "invalid_header",
-                 "the request header '" + std::string(name.substr(0, 32)) +
-                     "' is reserved for the server",
-                 false);
-          return Head::kClose;
+      case State::kChunked: {
+        std::size_t pos = 0;
+        const ChunkedBody::Status s = c->chunks.feed(c->in, pos, c->body, options_.max_body);
+        c->in.erase(0, pos);
+        if (s == ChunkedBody::Status::kTooLarge) {
+          return refuse(std::move(c),
+                        HeadError{413, "body_too_large",
+                                  "the request body is over the limit of " +
+                                      std::to_string(options_.max_body) + " bytes (--max-body)",
+                                  ""});
         }
-        // Fields that must appear once (RFC 9110 5.3, RFC 9112 3.2): with
-        // two, which one a check reads would decide (say a proxy checked the
-        // other Authorization).
-        if ((iequals(name, "Authorization") && ++authorizations > 1) ||
-            (iequals(name, "Host") && ++hosts > 1)) {
-          answer(c, 400, "invalid_header",
-                 "the request header '" + std::string(name.substr(0, 32)) +
-                     "' is given more than once",
-                 false);
-          return Head::kClose;
+        if (s == ChunkedBody::Status::kError) {
+          return refuse(std::move(c),
+                        HeadError{400, "invalid_body",
+                                  "the chunked request body is malformed: " + c->chunks.error(),
+                                  ""});
         }
-        if (iequals(name, "Content-Length")) {
-          unsigned long long v = 0;
-          const auto [p, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
-          if (value.empty() || ec != std::errc() || p != value.data() + value.size() ||
-              (has_length && v != length)) {
-            answer(c, 400, "invalid_header",
-                   "Content-Length must be one non-negative integer", false);
-            return Head::kClose;
+        if (s == ChunkedBody::Status::kNeedMore) {
+          if (c->eof) {
+            close_connection(std::move(c));
+            return nullptr;
           }
-          has_length = true;
-          length = v;
-        } else if (iequals(name, "Transfer-Encoding")) {
-          if (iequals(value, "chunked")) {
-            chunked = true;
-          } else {
-            other_coding = true;
-          }
-        } else if (iequals(name, "Expect") && iequals(value, "100-continue")) {
-          expect_continue = true;
-          expect_begin = pos;
-          expect_end = eol + 1;
+          return c;
         }
+        c->state = State::kQueued;
+        break;
       }
-      pos = eol + 1;
-    }
-    if (other_coding) {
-      answer(c, 501, "unsupported_transfer_encoding",
-             "only the chunked transfer coding is supported", false);
-      return Head::kClose;
-    }
-    if (chunked && has_length) {
-      answer(c, 400, "invalid_header",
-             "a request must not have both Content-Length and Transfer-Encoding", false);
-      return Head::kClose;
-    }
-    if (has_length && length > options_.max_body) {
-      answer(c, 413, "body_too_large",
-             "the request body is over the limit of " + std::to_string(options_.max_body) +
-                 " bytes",
-             false);
-      return Head::kClose;
-    }
-    c.compute = is_compute_request(c.method, c.path);
-    c.head_done = true;
-    if (chunked) {
-      // Read on the worker under --request-timeout-ms; the connection closes after.
-      c.region = end;
-      c.need = end;
-      c.whole = false;
-      return Head::kReady;
-    }
-    c.region = end + static_cast<std::size_t>(length);
-    c.need = c.region;
-    c.whole = true;
-    if (c.buffer.size() < c.need) {
-      c.deadline = Clock::now() + options_.request_timeout;
-      if (expect_continue) {
-        // The front door asks for the body itself, so the worker's parser
-        // must not see the Expect header again.
-        c.buffer.erase(expect_begin, expect_end - expect_begin);
-        c.region -= expect_end - expect_begin;
-        c.need = c.region;
-        if (!send_now(c.fd, "HTTP/1.1 100 Continue\r\n\r\n")) return Head::kClose;
+      case State::kQueued: {
+        c->request = canonical_request(c->head, c->path, c->body);
+        c->body.clear();
+        c->request_pos = 0;
+        c = dispatch(std::move(c));
+        if (!c) return nullptr;
+        break;  // refused and kept: the next pipelined request
       }
+      default:
+        return c;
     }
   }
-  return c.buffer.size() >= c.need ? Head::kReady : Head::kIncomplete;
 }
 
 // ---------------------------------------------------------------- threads
 
 std::unique_ptr<FrontDoor::Connection> FrontDoor::dispatch(std::unique_ptr<Connection> c) {
+  const auto now = Clock::now();
   std::unique_lock lock(ready_mutex_);
   if (workers_stop_) {
     lock.unlock();
-    ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
     close_connection(std::move(c));
     return nullptr;
   }
-  const bool full = c->compute && compute_running_ + static_cast<int>(compute_.size()) >=
-                                      options_.max_inflight + options_.max_queued;
-  lock.unlock();
-  if (full) {
-    // Refused before any parsing: the body, already in memory, is skipped.
-    // A connection kept open stays where it is, watched by the reactor.
-    answer(*c, 503, "overloaded",
-           "the server is at its limit of " +
-               std::to_string(options_.max_inflight + options_.max_queued) +
-               " compute requests; retry later",
-           c->whole && !c->eof, "Retry-After: 1\r\n");
-    if (!c->whole || c->eof) {
-      ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
-      linger(std::move(c));
-      return nullptr;
+  std::string why;
+  if (c->compute) {
+    const int waiting = static_cast<int>(compute_.size());
+    std::optional<DelayAdmission::Duration> oldest;
+    if (!compute_.empty()) oldest = now - compute_.front()->queued_at;
+    const bool slow = admission_.refuse(oldest, now);
+    const bool full = options_.max_queued >= 0 && compute_running_ >= options_.max_inflight &&
+                      waiting >= options_.max_queued;
+    if (full) {
+      why = "the server is at its limit of " + std::to_string(options_.max_queued) +
+            " waiting compute requests (--max-queued); retry later";
+    } else if (slow) {
+      why = "the server is overloaded: compute requests have waited over " +
+            std::to_string(options_.queue_target.count()) + " ms (--queue-target-ms) for " +
+            std::to_string(options_.queue_interval.count()) +
+            " ms (--queue-interval-ms); retry later";
     }
+  }
+  if (!why.empty()) {
+    lock.unlock();
+    // Refused before any parsing of the body, which is already in memory; a
+    // connection kept open stays with the reactor.
+    const bool keep = !c->eof;
+    answer(*c, 503, "overloaded", why, keep, "Retry-After: 1\r\n");
+    if (!keep || c->eof) return linger(std::move(c));
     reset_for_next(*c);
     return c;
   }
-  // Only the reactor adds requests and workers only take them, so a request
-  // found admissible above still is.
-  ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
-  lock.lock();
+  unwatch(*c);
+  c->state = State::kQueued;
+  c->queued_at = now;
   if (c->compute) {
     compute_.push_back(std::move(c));
   } else {
@@ -515,8 +534,11 @@ std::unique_ptr<FrontDoor::Connection> FrontDoor::dispatch(std::unique_ptr<Conne
 void FrontDoor::worker_loop() {
   for (;;) {
     std::unique_ptr<Connection> c;
+    bool stop_now = false;
+    bool shed = false;
     {
       std::unique_lock lock(ready_mutex_);
+      stop_now = workers_stop_;
       ready_cv_.wait(lock, [this] {
         return !light_.empty() || (!compute_.empty() && compute_running_ < options_.max_inflight) ||
                (workers_stop_ && light_.empty() && compute_.empty());
@@ -527,91 +549,113 @@ void FrontDoor::worker_loop() {
       } else if (!compute_.empty() && compute_running_ < options_.max_inflight) {
         c = std::move(compute_.front());
         compute_.pop_front();
-        ++compute_running_;
+        const auto now = Clock::now();
+        const auto waited = now - c->queued_at;
+        admission_.on_dequeue(waited, now);
+        // While overloaded, what waited past the target is refused too
+        // (the backlog that built up before the rule took effect), so that
+        // admitted requests do not wait for it.
+        shed = admission_.refusing() && waited >= options_.queue_target;
+        if (!shed) ++compute_running_;
       } else {
         return;  // stopping and nothing left
       }
     }
+    if (shed) {
+      c->state = State::kIdle;
+      answer(*c, 503, "overloaded",
+             "the server is overloaded: this request waited over " +
+                 std::to_string(options_.queue_target.count()) +
+                 " ms (--queue-target-ms) while compute requests kept waiting longer; retry later",
+             !c->eof, "Retry-After: 1\r\n");
+      reset_for_next(*c);
+      c->close_after = c->eof;
+      to_reactor(std::move(c));
+      continue;
+    }
     const bool compute = c->compute;
-    const auto now = Clock::now();
-    c->consumed = 0;
-    c->read_deadline = now + options_.request_timeout;
-    c->write_deadline = now + options_.request_timeout;
-    const bool last = c->served + 1 >= options_.keep_alive_max || stopping_ || !c->whole || c->eof;
+    c->state = State::kServing;
+    const bool last = c->served + 1 >= options_.keep_alive_max || stop_now || c->eof;
     bool closed = false;
     bool ok = false;
+    t_serving = c.get();
     try {
       ok = serve_(*c, last, closed);
     } catch (...) {
       ok = false;  // cpp-httplib's own handler catches a route's exceptions
     }
+    t_serving = nullptr;
     if (compute) {
+      // The handler is done: its slot is free, whether or not the client
+      // ever reads the response.
       {
         std::lock_guard lock(ready_mutex_);
         --compute_running_;
       }
       ready_cv_.notify_one();
     }
+    c->request.clear();
+    c->close_after = closed || last || !ok;
+    if (c->out_pos < c->out.size()) {
+      c->state = State::kWriting;
+      c->deadline = Clock::now() + options_.request_timeout;
+      to_reactor(std::move(c));
+      continue;
+    }
+    if (!c->access_line.empty()) write_log(c->access_line);
+    c->access_line.clear();
     if (!ok) {
       close_connection(std::move(c));
       continue;
     }
-    if (closed || last) {
-      linger(std::move(c));
-      continue;
-    }
-    next_request(std::move(c));
+    to_reactor(std::move(c));  // response_done() on the reactor
   }
 }
 
-void FrontDoor::reset_for_next(Connection& c) const {
-  // The request's bytes are gone, read or not (a request refused before its
-  // body was read); what follows is the next request.
-  c.buffer.erase(0, std::min(c.buffer.size(), std::max(c.consumed, c.region)));
-  c.method.clear();
-  c.path.clear();
-  c.consumed = 0;
-  c.region = 0;
-  c.need = 0;
-  c.head_done = false;
-  c.reading = false;
-  c.compute = false;
-  ++c.served;
-  c.deadline = Clock::now() + options_.keep_alive_timeout;
+bool FrontDoor::flush(Connection& c) {
+  while (c.out_pos < c.out.size()) {
+    const ssize_t n = ::send(c.fd, c.out.data() + c.out_pos, c.out.size() - c.out_pos,
+                             MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n > 0) {
+      c.out_pos += static_cast<std::size_t>(n);
+      c.sent_bytes += static_cast<std::size_t>(n);
+      continue;
+    }
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return false;
+    c.eof = true;  // the client is gone
+    c.close_after = true;
+    return true;
+  }
+  return true;
 }
 
-void FrontDoor::next_request(std::unique_ptr<Connection> c) {
+std::unique_ptr<FrontDoor::Connection> FrontDoor::response_done(std::unique_ptr<Connection> c) {
+  if (!c->access_line.empty()) write_log(c->access_line);
+  c->access_line.clear();
+  c->out.clear();
+  c->out.shrink_to_fit();
+  c->out_pos = 0;
+  if (c->close_after || stopping_) return linger(std::move(c));
   reset_for_next(*c);
-  to_reactor(std::move(c));
+  watch(*c, EPOLLIN | EPOLLRDHUP);
+  return c;
 }
 
 void FrontDoor::reactor_loop() {
   std::unordered_map<int, std::unique_ptr<Connection>> held;
   std::vector<epoll_event> events(256);
   auto last_scan = Clock::now();
-  const std::size_t read_cap = options_.max_head + options_.max_body + 4096;
 
-  // Examines a connection's bytes; hands it to a worker, keeps it, or closes it.
-  auto advance = [&](std::unique_ptr<Connection> c) -> std::unique_ptr<Connection> {
-    Head h = examine(*c);
-    // A request refused for overload leaves the connection here; pipelined
-    // requests behind it are examined at once.
-    while (h == Head::kReady) {
-      c = dispatch(std::move(c));
-      if (!c) return nullptr;
-      h = examine(*c);
-    }
-    if (h == Head::kClose) {  // answered with an error: the client may still be sending
-      ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
-      linger(std::move(c));
-      return nullptr;
-    }
-    if (c->eof) {  // the client left before sending a whole request
-      ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
-      close_connection(std::move(c));
-      return nullptr;
-    }
-    return c;
+  const auto keep = [&held](std::unique_ptr<Connection> c) {
+    if (!c) return;
+    const int fd = c->fd;
+    held[fd] = std::move(c);
+  };
+  // A connection that can read requests again: parse what it has buffered.
+  const auto resume = [&](std::unique_ptr<Connection> c) {
+    if (c && c->state == State::kIdle && !c->in.empty()) c = advance(std::move(c));
+    keep(std::move(c));
   };
 
   while (!stopping_) {
@@ -628,54 +672,41 @@ void FrontDoor::reactor_loop() {
       if (it == held.end()) continue;
       std::unique_ptr<Connection> c = std::move(it->second);
       held.erase(it);
-      char chunk[16384];
-      if (c->draining) {  // read and drop, until the client closes
-        bool done = false;
-        for (int k = 0; k < 64; ++k) {
-          const ssize_t r = ::recv(c->fd, chunk, sizeof chunk, 0);
-          if (r > 0) continue;
-          if (r < 0 && errno == EINTR) continue;
-          done = r == 0 || (errno != EAGAIN && errno != EWOULDBLOCK);
+      switch (c->state) {
+        case State::kLinger: {  // read and drop, until the client closes
+          char chunk[16384];
+          bool done = false;
+          for (int k = 0; k < 64; ++k) {
+            const ssize_t r = ::recv(c->fd, chunk, sizeof chunk, 0);
+            if (r > 0) continue;
+            if (r < 0 && errno == EINTR) continue;
+            done = r == 0 || (errno != EAGAIN && errno != EWOULDBLOCK);
+            break;
+          }
+          if (done) {
+            close_connection(std::move(c));
+          } else {
+            keep(std::move(c));
+          }
           break;
         }
-        if (done) {
-          ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
-          close_connection(std::move(c));
-        } else {
-          const int kfd = c->fd;
-          held.emplace(kfd, std::move(c));
-        }
-        continue;
-      }
-      // Read what is there, up to what one request may need.
-      for (;;) {
-        if (c->buffer.size() >= read_cap) break;
-        const ssize_t r = ::recv(c->fd, chunk, sizeof chunk, 0);
-        if (r > 0) {
-          c->buffer.append(chunk, static_cast<std::size_t>(r));
-          if (static_cast<std::size_t>(r) < sizeof chunk) break;
-          continue;
-        }
-        if (r == 0) {
-          c->eof = true;
+        case State::kWriting:
+          if (flush(*c)) {
+            resume(response_done(std::move(c)));
+          } else {
+            keep(std::move(c));
+          }
           break;
-        }
-        if (errno == EINTR) continue;
-        if (errno != EAGAIN && errno != EWOULDBLOCK) c->eof = true;
-        break;
-      }
-      if (c->eof && c->buffer.empty()) {
-        ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c->fd, nullptr);
-        close_connection(std::move(c));
-        continue;
-      }
-      if (auto kept = advance(std::move(c))) {
-        const int kfd = kept->fd;
-        held.emplace(kfd, std::move(kept));
+        default:
+          read_available(*c);
+          keep(advance(std::move(c)));
+          break;
       }
     }
+    // response_done() may leave a connection in `held` with buffered bytes:
+    // those are parsed when connections arrive below or on the next event.
 
-    // Connections back from workers (or new): pipelined bytes first.
+    // Connections back from workers (or new).
     std::vector<std::unique_ptr<Connection>> arrived;
     {
       std::lock_guard lock(incoming_mutex_);
@@ -683,67 +714,116 @@ void FrontDoor::reactor_loop() {
     }
     for (auto& c : arrived) {
       epoll_event ev{};
-      ev.events = EPOLLIN | EPOLLRDHUP;
       ev.data.fd = c->fd;
-      if (::epoll_ctl(epoll_fd_, EPOLL_CTL_ADD, c->fd, &ev) != 0) {
+      if (c->state == State::kWriting) {
+        ev.events = EPOLLOUT;
+      } else {
+        ev.events = EPOLLIN | EPOLLRDHUP;
+      }
+      if (::epoll_ctl(epoll_fd_, EPOLL_CTL_ADD, c->fd, &ev) != 0 &&
+          ::epoll_ctl(epoll_fd_, EPOLL_CTL_MOD, c->fd, &ev) != 0) {
         close_connection(std::move(c));
         continue;
       }
-      if (!c->buffer.empty()) {
-        if (auto kept = advance(std::move(c))) {
-          const int kfd = kept->fd;
-          held.emplace(kfd, std::move(kept));
+      if (c->state == State::kServing) {  // a response written whole by its worker
+        if (c->close_after || stopping_) {
+          keep(linger(std::move(c)));
+          continue;
         }
+        reset_for_next(*c);
+        resume(std::move(c));
         continue;
       }
-      const int kfd = c->fd;
-      held.emplace(kfd, std::move(c));
+      if (c->state == State::kWriting) {
+        keep(std::move(c));
+        continue;
+      }
+      resume(std::move(c));
     }
 
     // Deadlines, a few times a second.
     const auto now = Clock::now();
     if (now - last_scan >= std::chrono::milliseconds(50)) {
       last_scan = now;
-      std::vector<std::unique_ptr<Connection>> late_ones;  // answered 408: linger
+      std::vector<std::unique_ptr<Connection>> late;
       for (auto it = held.begin(); it != held.end();) {
-        Connection& c = *it->second;
-        if (now < c.deadline) {
+        if (now < it->second->deadline) {
           ++it;
           continue;
         }
-        ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, c.fd, nullptr);
-        // A connection that sent nothing closes silently (browsers open
-        // spare ones); a request cut short gets 408.
-        if (!c.draining && c.reading && !c.buffer.empty()) {
-          answer(c, 408, "request_timeout",
-                 c.head_done ? "the request body did not arrive within " +
-                                   std::to_string(options_.request_timeout.count()) + " ms"
-                             : "the request head did not arrive within " +
-                                   std::to_string(options_.header_timeout.count()) + " ms",
-                 false);
-          std::unique_ptr<Connection> late = std::move(it->second);
-          it = held.erase(it);
-          late_ones.push_back(std::move(late));
-          continue;
-        }
-        close_connection(std::move(it->second));
+        late.push_back(std::move(it->second));
         it = held.erase(it);
       }
-      for (auto& c : late_ones) linger(std::move(c));
+      for (auto& c : late) {
+        switch (c->state) {
+          case State::kHead:
+            // A connection that sent nothing closes silently (browsers open
+            // spare ones); a head cut short gets 408.
+            if (!c->in.empty()) {
+              answer(*c, 408, "request_timeout",
+                     "the request head did not arrive within " +
+                         std::to_string(options_.header_timeout.count()) +
+                         " ms (--header-timeout-ms)",
+                     false);
+              keep(linger(std::move(c)));
+            } else {
+              close_connection(std::move(c));
+            }
+            break;
+          case State::kBody:
+          case State::kChunked:
+            answer(*c, 408, "request_timeout",
+                   "the request body did not arrive within " +
+                       std::to_string(options_.request_timeout.count()) +
+                       " ms (--request-timeout-ms)",
+                   false);
+            keep(linger(std::move(c)));
+            break;
+          case State::kWriting:
+            // The client did not read its response in time.
+            write_log(cut_off_line(c->access_line, c->sent_bytes, c->response_bytes));
+            c->access_line.clear();
+            if (events_.cut_off) events_.cut_off(c->route.empty() ? "unmatched" : c->route);
+            close_connection(std::move(c));
+            break;
+          default:  // kIdle (keep-alive ended), kLinger
+            close_connection(std::move(c));
+            break;
+        }
+      }
     }
   }
 
-  // Stopping: connections between requests, or still sending one, close.
+  // Stopping: responses still being written get a last chance (bounded),
+  // then every connection closes.
+  const auto give_up = Clock::now() + std::chrono::milliseconds(2000);
   for (auto& [fd, c] : held) {
-    ::epoll_ctl(epoll_fd_, EPOLL_CTL_DEL, fd, nullptr);
-    close_connection(std::move(c));
+    if (!c || c->state != State::kWriting) continue;
+    while (!flush(*c) && Clock::now() < give_up) {
+      pollfd p{c->fd, POLLOUT, 0};
+      ::poll(&p, 1, 50);
+    }
+    if (c->out_pos < c->out.size()) {
+      write_log(cut_off_line(c->access_line, c->sent_bytes, c->response_bytes));
+      if (events_.cut_off) events_.cut_off(c->route.empty() ? "unmatched" : c->route);
+    } else if (!c->access_line.empty()) {
+      write_log(c->access_line);
+    }
+    c->access_line.clear();
   }
+  for (auto& [fd, c] : held) close_connection(std::move(c));
   std::vector<std::unique_ptr<Connection>> rest;
   {
     std::lock_guard lock(incoming_mutex_);
     rest.swap(incoming_);
   }
-  for (auto& c : rest) close_connection(std::move(c));
+  for (auto& c : rest) {
+    if (c && c->state == State::kWriting) {
+      (void)flush(*c);
+      if (!c->access_line.empty()) write_log(c->access_line);
+    }
+    close_connection(std::move(c));
+  }
 }
 
 }  // namespace efeplan::server

@@ -83,6 +83,14 @@ HttpServer::HttpServer(FrontDoorOptions options, FrontDoorEvents events) {
         return serve_one(conn, close_connection, connection_closed);
       });
   new_task_queue = [this] { return new HandToFrontDoor(*door_); };
+  // cpp-httplib's default sets SO_REUSEPORT, with which a second server on
+  // the same port starts too and the kernel splits connections between the
+  // two (and their databases). SO_REUSEADDR only lets a restart bind while
+  // old connections are in TIME_WAIT; a port someone listens on stays taken.
+  set_socket_options([](socket_t sock) {
+    int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
 }
 
 HttpServer::~HttpServer() { door_->shutdown(); }
@@ -95,7 +103,10 @@ bool HttpServer::process_and_close_socket(socket_t sock) {
 bool HttpServer::serve_one(FrontDoor::Connection& conn, bool close_connection,
                            bool& connection_closed) {
   ConnectionStream stream(conn);
-  return process_request(stream, close_connection, connection_closed, [](httplib::Request&) {});
+  const bool ok =
+      process_request(stream, close_connection, connection_closed, [](httplib::Request&) {});
+  conn.route = current_request().route;
+  return ok;
 }
 
 bool HttpServer::set_backlog(int backlog) {

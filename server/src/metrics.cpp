@@ -26,6 +26,19 @@ std::string escape(std::string_view v) {
   return out;
 }
 
+// A method label from the methods HTTP defines (RFC 9110, and PATCH);
+// anything else a client sends is "other", so junk request lines cannot add
+// labels.
+std::string_view method_label(std::string_view method) {
+  static constexpr std::string_view kKnown[] = {"GET",     "HEAD",    "POST",  "PUT",  "DELETE",
+                                                "OPTIONS", "CONNECT", "TRACE", "PATCH"};
+  for (std::string_view m : kKnown) {
+    if (method == m) return m;
+  }
+  if (method == "-") return method;  // answered before a request line was read
+  return "other";
+}
+
 std::string number(double v) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.9g", v);
@@ -37,7 +50,7 @@ std::string number(double v) {
 void Metrics::observe_request(std::string_view route, std::string_view method, int status,
                               double seconds) {
   std::lock_guard lock(mutex_);
-  auto key = std::make_tuple(std::string(route), std::string(method), status);
+  auto key = std::make_tuple(std::string(route), std::string(method_label(method)), status);
   ++requests_[key];
   auto it = latency_.find(route);
   if (it == latency_.end()) it = latency_.emplace(std::string(route), Histogram{}).first;
@@ -55,6 +68,19 @@ void Metrics::observe_planner(std::string_view route, double seconds) {
   if (it == planner_.end()) it = planner_.emplace(std::string(route), std::pair{0, 0.0}).first;
   ++it->second.first;
   it->second.second += seconds;
+}
+
+void Metrics::observe_cut_off(std::string_view route) {
+  std::lock_guard lock(mutex_);
+  auto it = cut_off_.find(route);
+  if (it == cut_off_.end()) it = cut_off_.emplace(std::string(route), 0).first;
+  ++it->second;
+}
+
+uint64_t Metrics::cut_off(std::string_view route) const {
+  std::lock_guard lock(mutex_);
+  const auto it = cut_off_.find(route);
+  return it == cut_off_.end() ? 0 : it->second;
 }
 
 uint64_t Metrics::requests(std::string_view route, int status) const {
@@ -100,6 +126,14 @@ std::string Metrics::render(const std::vector<Gauge>& gauges) const {
       put({"efeplan_http_request_duration_seconds_sum{route=\"", r, "\"} ", number(h.sum), "\n"});
       put({"efeplan_http_request_duration_seconds_count{route=\"", r, "\"} ",
            std::to_string(h.count), "\n"});
+    }
+    put(
+        {"# HELP efeplan_http_responses_cut_off_total Responses the client did not read "
+         "within --request-timeout-ms: the connection was closed before the whole response "
+         "was written.\n# TYPE efeplan_http_responses_cut_off_total counter\n"});
+    for (const auto& [route, n] : cut_off_) {
+      put({"efeplan_http_responses_cut_off_total{route=\"", escape(route), "\"} ",
+           std::to_string(n), "\n"});
     }
     put(
         {"# HELP efeplan_planner_seconds Planner time reported by the numerical core, per "

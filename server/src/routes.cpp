@@ -238,8 +238,7 @@ void Routes::on_request_end(const Request& req, const Response& res) {
                   res.body.size());
     const std::string text = "access id=" + ctx.id + " method=" + printable(req.method) +
                              " path=" + printable(req.path.substr(0, 512)) + line + "\n";
-    std::lock_guard lock(log_mutex());
-    std::fwrite(text.data(), 1, text.size(), stderr);
+    write_access_line(text);  // once the response is written (front_door.hpp)
   }
   ctx.active = false;
 }

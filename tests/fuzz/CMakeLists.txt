@@ -9,7 +9,9 @@ if(NOT TARGET efeplan::api)
   return()  # configured with EFEPLAN_BUILD_SERVER=OFF
 endif()
 
-set(_efeplan_fuzz_harnesses request core)
+# request, core: the api layer and the numerical core; head: the front
+# door's request-head parser, header policy and chunked decoder.
+set(_efeplan_fuzz_harnesses request core head)
 
 if(EFEPLAN_FUZZ)
   # Comparison tracing guides libFuzzer through the JSON parser and the
@@ -26,12 +28,18 @@ foreach(h IN LISTS _efeplan_fuzz_harnesses)
                            -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
     target_link_options(fuzz_${h} PRIVATE -fsanitize=fuzzer,address,undefined)
     target_link_libraries(fuzz_${h} PRIVATE efeplan::api efeplan::warnings)
+    if(h STREQUAL "head")
+      target_link_libraries(fuzz_${h} PRIVATE efeplan::server)
+    endif()
     if(h STREQUAL "core")
       target_compile_options(fuzz_${h} PRIVATE -fno-sanitize-coverage=trace-cmp)
     endif()
   else()
     add_executable(efeplan-fuzz-replay-${h} fuzz_${h}.cpp replay_main.cpp)
     target_link_libraries(efeplan-fuzz-replay-${h} PRIVATE efeplan::api efeplan::warnings)
+    if(h STREQUAL "head")
+      target_link_libraries(efeplan-fuzz-replay-${h} PRIVATE efeplan::server)
+    endif()
     add_test(NAME fuzz_replay_${h}
              COMMAND efeplan-fuzz-replay-${h} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/fuzz_${h})
     set_tests_properties(fuzz_replay_${h} PROPERTIES LABELS "fuzz" TIMEOUT 300)

@@ -1,21 +1,25 @@
 #!/usr/bin/env bash
 # Overload of POST /v1/plan (the paper's first planning step, with the
 # horizon OVERLOAD_HORIZON) on the release efeplan-server with its default
-# admission limits, driven by wrk. The paper's horizon 5 costs about 0.2 ms,
+# admission (by queueing delay: --queue-target-ms, --queue-interval-ms),
+# driven by wrk. This is open-loop overload: each connection pauses and then
+# sends, so the offered rate does not follow the server's answers. The paper's horizon 5 costs about 0.2 ms,
 # more plans a second than one CPU of wrk can offer ten times over on this
 # kind of machine; horizon 20 (about 2 ms) can be.
 #  1. Unloaded: a probe alone (20 plans and 20 /healthz a second, each from
 #     one curl process on a kept-alive connection) gives the unloaded
 #     latencies.
-#  2. Capacity: wrk back to back on as many connections as the server admits
-#     (--max-inflight + --max-queued): served requests a second.
+#  2. Capacity: wrk back to back (closed loop) on 16 connections: served
+#     requests a second (every one is admitted).
 #  3. 2x and 10x: wrk paced (bench/wrk/plan_paced.lua) to offer about 2 and
 #     10 times that rate for OVERLOAD_SECONDS each, with the probe running.
 # Prints offered / served / refused rates, the refusals' Retry-After, the
 # probe's admitted-plan p50/p99, refused-plan p99 and /healthz p99, and the
 # server's state after. Fails if the server died, /healthz failed, a
 # refusal lacked Retry-After, the admitted p99 exceeded twice the unloaded
-# p99, or wrk offered less than 3/4 of the asked load, so that a load
+# p99 plus twice --queue-target-ms (what admission lets a request wait), the
+# refused p99 exceeded the unloaded plan p99 plus 10 ms (refusals must be
+# fast), or wrk offered less than 3/4 of the asked load, so that a load
 # generator too weak for the test cannot pass it.
 #
 # Where the load comes from (OVERLOAD_ISOLATION):
@@ -99,8 +103,10 @@ grep -q "\"horizon\": $horizon," "$body" || { hd_log "could not set the horizon 
 export BODY_FILE="$body"
 inflight="$(sed -n 's/^  max-inflight *//p' "$hd_tmp/server.out")"
 queued="$(sed -n 's/^  max-queued *//p' "$hd_tmp/server.out")"
-admitted=$(( inflight + queued ))
-hd_log "server admits $inflight executing + $queued waiting compute requests; plan horizon $horizon"
+target_ms="$(sed -n 's/^  queue-target-ms *//p' "$hd_tmp/server.out")"
+interval_ms="$(sed -n 's/^  queue-interval-ms *//p' "$hd_tmp/server.out")"
+admitted=16
+hd_log "server: $inflight executing, waiting: $queued, queue target $target_ms ms over $interval_ms ms; plan horizon $horizon"
 
 probe() {  # probe SECONDS TAG: plan and healthz probes side by side
   hd_probe_steady "$hd_base/v1/plan" "$1" 20 "$hd_tmp/plan_$2.txt" \
@@ -138,7 +144,7 @@ printf '\n%-5s %-7s %-9s %-9s %-9s %-11s %-13s %-13s %-13s %-12s %s\n' load conn
   served/s refused/s retry_after admitted_p50 admitted_p99 refused_p99 healthz_p99 healthz_fail
 for factor in ${OVERLOAD_FACTORS:-2 10}; do
   target="$(awk -v f="$factor" -v c="$capacity" 'BEGIN { printf "%d", f * c }')"
-  if awk -v f="$factor" 'BEGIN { exit !(f <= 2) }'; then conns=64; else conns=256; fi
+  if awk -v f="$factor" 'BEGIN { exit !(f <= 2) }'; then conns=128; else conns=512; fi
   # Each connection waits PACE_MS on average before each request:
   # conns / (pace + latency) = target.
   pace=$(( conns * 1000 / target ))
@@ -172,8 +178,11 @@ for factor in ${OVERLOAD_FACTORS:-2 10}; do
   if awk -v o="$offered" -v f="$factor" -v c="$capacity" 'BEGIN { exit !(o < 0.75 * f * c) }'; then
     hd_log "wrk offered only $offered/s, under 3/4 of ${factor}x the capacity"; status=1
   fi
-  if [ "$a99" != "-" ] && awk -v a="$a99" -v b="$base_p99" 'BEGIN { exit !(a > 2 * b) }'; then
-    hd_log "admitted p99 $a99 ms is over twice the unloaded $base_p99 ms at ${factor}x"; status=1
+  if [ "$a99" != "-" ] && awk -v a="$a99" -v b="$base_p99" -v t="$target_ms" 'BEGIN { exit !(a > 2 * b + 2 * t) }'; then
+    hd_log "admitted p99 $a99 ms is over twice the unloaded $base_p99 ms plus twice the $target_ms ms target at ${factor}x"; status=1
+  fi
+  if [ "$r99" != "-" ] && awk -v r="$r99" -v b="$base_p99" 'BEGIN { exit !(r > b + 10) }'; then
+    hd_log "refused p99 $r99 ms is not fast (unloaded plan p99 $base_p99 ms + 10 ms) at ${factor}x"; status=1
   fi
 done
 printf '\n%s: unloaded plan p99 %s ms, /healthz p99 %s ms; capacity %s plans/s; RSS %s KiB after\n' \

@@ -3,7 +3,8 @@
 # efeplan-server binary on an ephemeral loopback port.
 include(GoogleTest)
 
-add_executable(efeplan_server_unit_tests store_test.cpp queue_test.cpp core_test.cpp)
+add_executable(efeplan_server_unit_tests store_test.cpp queue_test.cpp core_test.cpp
+  http_head_test.cpp)
 target_link_libraries(efeplan_server_unit_tests
   PRIVATE efeplan::server_core SQLite::SQLite3 GTest::gtest_main efeplan::warnings)
 gtest_discover_tests(efeplan_server_unit_tests PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
@@ -31,4 +32,9 @@ if(TARGET efeplan-server)
   # The front door (server/src/front_door.cpp) over raw sockets: body limits,
   # slow heads, admission control, connection limit, header tricks.
   efeplan_server_process_tests(efeplan_server_front_door_tests front_door_test.cpp)
+  # Attacks by a client without a key (encoded compute paths, slow bodies,
+  # unread responses, junk methods, CSRF, DNS rebinding, a second server on
+  # the port, closed- and open-loop load), each while a legitimate client
+  # measures /healthz and a plan.
+  efeplan_server_process_tests(efeplan_server_attack_tests attacks_test.cpp)
 endif()

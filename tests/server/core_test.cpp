@@ -142,7 +142,7 @@ TEST(Config, MaxInflightFollowsTheAffinityMask) {
   auto r = parse_config({}, no_env);
   ASSERT_TRUE(r.config);
   EXPECT_EQ(r.config->max_inflight, allowed);
-  EXPECT_EQ(r.config->max_queued, allowed);
+  EXPECT_EQ(r.config->max_queued, -1);  // no count limit: admission by queueing delay
 
   int first = 0;
   while (!CPU_ISSET(first, &before)) ++first;
@@ -154,8 +154,28 @@ TEST(Config, MaxInflightFollowsTheAffinityMask) {
   ASSERT_EQ(sched_setaffinity(0, sizeof(before), &before), 0);
   ASSERT_TRUE(r.config);
   EXPECT_EQ(r.config->max_inflight, 1);
-  EXPECT_EQ(r.config->max_queued, 1);
   EXPECT_EQ(efeplan::server::usable_cpus(), allowed);
+}
+
+TEST(Config, AdmissionAndHostFlags) {
+  auto no_env = [](const char*) -> std::optional<std::string> { return std::nullopt; };
+  auto r = parse_config({}, no_env);
+  ASSERT_TRUE(r.config);
+  EXPECT_EQ(r.config->queue_target_ms, 100);
+  EXPECT_EQ(r.config->queue_interval_ms, 500);
+  r = parse_config({"--queue-target-ms", "7", "--queue-interval-ms", "250", "--max-queued", "3",
+                    "--allowed-hosts", " Efeplan.Example ,b.example,,", "--allowed-origins",
+                    "http://dash.example:8080"},
+                   no_env);
+  ASSERT_TRUE(r.config);
+  EXPECT_EQ(r.config->queue_target_ms, 7);
+  EXPECT_EQ(r.config->queue_interval_ms, 250);
+  EXPECT_EQ(r.config->max_queued, 3);
+  EXPECT_EQ(efeplan::server::split_list(r.config->allowed_hosts),
+            (std::vector<std::string>{"efeplan.example", "b.example"}));
+  EXPECT_EQ(efeplan::server::split_list(r.config->allowed_origins),
+            (std::vector<std::string>{"http://dash.example:8080"}));
+  EXPECT_FALSE(parse_config({"--queue-target-ms", "0"}, no_env).config);
 }
 
 TEST(Config, RejectsBadValues) {

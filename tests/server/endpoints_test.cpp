@@ -257,7 +257,7 @@ TEST_F(Endpoints, BadBodies) {
   expect_error(c.Post("/v1/plan", huge, "application/json"), 413, "body_too_large");
   const auto chunked =
       raw_request(server_->port(),
-                  "POST /v1/plan HTTP/1.1\r\nHost: x\r\nConnection: close\r\n"
+                  "POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n"
                   "Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n"
                   "30d41\r\n" +
                       std::string(200001, ' ') + "\r\n0\r\n\r\n");
@@ -335,7 +335,7 @@ TEST_F(Endpoints, StaticTraversalIsRefused) {
         "/%2e%2e/webroot-evil/secret.txt", "/.hidden", "/link-out/secret.txt", "//secret.txt",
         "/nothing-here.js", "/%252e%252e/secret.txt", "/js/app.js/"}) {
     const auto r = raw_request(
-        server_->port(), "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+        server_->port(), "GET " + target + " HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n");
     EXPECT_EQ(r.status, 404) << target << "\n" << r.head;
     EXPECT_EQ(r.body.find("secret"), std::string::npos) << target;
   }

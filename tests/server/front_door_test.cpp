@@ -189,7 +189,7 @@ TEST(FrontDoor, BodiesOverTheLimitGet413WithAndWithoutContentLength) {
   {
     Raw c(server.port());
     const auto t0 = Clock::now();
-    ASSERT_TRUE(c.send("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Length: 104857600\r\n\r\n"));
+    ASSERT_TRUE(c.send("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nContent-Length: 104857600\r\n\r\n"));
     const RawResponse r = c.response();
     const double ms = ms_since(t0);
     std::printf("[front door] Content-Length 100 MiB, limit 64 KiB: %d in %.2f ms\n", r.status, ms);
@@ -203,7 +203,7 @@ TEST(FrontDoor, BodiesOverTheLimitGet413WithAndWithoutContentLength) {
   for (int i = 0; i < 3; ++i) {
     Raw c(server.port());
     const std::string body(2 << 20, ' ');
-    const bool sent = c.send("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Length: " +
+    const bool sent = c.send("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nContent-Length: " +
                              std::to_string(body.size()) + "\r\n\r\n" + body);
     const RawResponse r = c.response();
     std::printf("[front door] 2 MiB body sent whole (send %s), then read: %d\n",
@@ -216,7 +216,7 @@ TEST(FrontDoor, BodiesOverTheLimitGet413WithAndWithoutContentLength) {
   {
     Raw c(server.port());
     const auto t0 = Clock::now();
-    ASSERT_TRUE(c.send("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+    ASSERT_TRUE(c.send("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
                        "Transfer-Encoding: chunked\r\n\r\n"));
     const std::string chunk(65536, ' ');
     char size_line[32];
@@ -276,7 +276,7 @@ TEST(FrontDoor, SlowHeadsHoldNoThreadAndAreCutOff) {
   for (int i = 0; i < 300; ++i) {
     auto c = std::make_unique<Raw>(server.port());
     ASSERT_TRUE(c->ok());
-    ASSERT_TRUE(c->send("POST /v1/plan HTTP/1.1\r\nHost: x\r\nX-Slow: "));
+    ASSERT_TRUE(c->send("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nX-Slow: "));
     slow.push_back(std::move(c));
   }
   const double held_worst = worst_healthz_ms(server.port(), 20, &failures);
@@ -429,7 +429,7 @@ TEST(FrontDoor, ConnectionsBeyondTheLimitGet503) {
   for (int i = 0; i < 3; ++i) {
     ASSERT_TRUE(eventually([&] {
       auto c = std::make_unique<Raw>(server.port());
-      if (!c->send("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")) return false;
+      if (!c->send("GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")) return false;
       if (c->response().status != 200) return false;  // kept alive
       held.push_back(std::move(c));
       return true;
@@ -466,7 +466,7 @@ TEST(FrontDoor, HeaderTricksAreRefused) {
   };
   // A client REMOTE_ADDR would be found before the server's own.
   for (const char* name : {"REMOTE_ADDR", "remote_addr", "REMOTE_PORT", "LOCAL_ADDR"}) {
-    const RawResponse r = exchange(std::string("GET /v1/version HTTP/1.1\r\nHost: x\r\n") + name +
+    const RawResponse r = exchange(std::string("GET /v1/version HTTP/1.1\r\nHost: localhost\r\n") + name +
                                    ": 127.0.0.1\r\nAuthorization: Bearer sesame-0123456789\r\n\r\n");
     EXPECT_EQ(r.status, 400) << name;
     EXPECT_EQ(error_code(r), "invalid_header") << name;
@@ -474,34 +474,34 @@ TEST(FrontDoor, HeaderTricksAreRefused) {
   // Percent-encoded CR LF in a header value is decoded by the parser.
   {
     const RawResponse r = exchange(
-        "GET /healthz HTTP/1.1\r\nHost: x\r\nX-Request-Id: a%0d%0aSet-Cookie: stolen=1\r\n\r\n");
+        "GET /healthz HTTP/1.1\r\nHost: localhost\r\nX-Request-Id: a%0d%0aSet-Cookie: stolen=1\r\n\r\n");
     EXPECT_EQ(r.status, 400);
     EXPECT_EQ(error_code(r), "invalid_header");
     EXPECT_EQ(r.head.find("stolen"), std::string::npos);
   }
   // Fields that must appear once.
-  for (const char* twice : {"Host: x\r\nHost: y\r\n",
-                            "Host: x\r\nAuthorization: Bearer sesame-0123456789\r\n"
+  for (const char* twice : {"Host: localhost\r\nHost: y\r\n",
+                            "Host: localhost\r\nAuthorization: Bearer sesame-0123456789\r\n"
                             "authorization: Bearer sesame-0123456789\r\n"}) {
     const RawResponse r = exchange(std::string("GET /v1/version HTTP/1.1\r\n") + twice + "\r\n");
     EXPECT_EQ(r.status, 400) << twice;
     EXPECT_EQ(error_code(r), "invalid_header") << twice;
   }
   // Request smuggling shapes.
-  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Length: 5\r\n"
+  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nContent-Length: 5\r\n"
                      "Content-Length: 6\r\n\r\n123456")
                 .status,
             400);
-  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Length: 5\r\n"
+  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nContent-Length: 5\r\n"
                      "Transfer-Encoding: chunked\r\n\r\n0\r\n\r\n")
                 .status,
             400);
-  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Length: -5\r\n\r\n").status,
+  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nContent-Length: -5\r\n\r\n").status,
             400);
-  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: gzip\r\n\r\n").status,
+  EXPECT_EQ(exchange("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nTransfer-Encoding: gzip\r\n\r\n").status,
             501);
   // A head over 64 KiB.
-  EXPECT_EQ(exchange("GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + std::string(70000, 'a') +
+  EXPECT_EQ(exchange("GET /healthz HTTP/1.1\r\nHost: localhost\r\nX-Big: " + std::string(70000, 'a') +
                      "\r\n\r\n")
                 .status,
             431);
@@ -516,7 +516,7 @@ TEST(FrontDoor, PipelinedRequestsAndExpectContinue) {
     Raw c(server.port());
     const std::string body = efe_request().dump();
     ASSERT_TRUE(c.send(std::string(kHealthz) + post("/v1/efe", body) +
-                       "GET /v1/version HTTP/1.1\r\nHost: x\r\n\r\n"));
+                       "GET /v1/version HTTP/1.1\r\nHost: localhost\r\n\r\n"));
     const auto rs = c.responses(3, std::chrono::milliseconds(10000));
     ASSERT_EQ(rs.size(), 3U);
     EXPECT_EQ(rs[0].status, 200);
@@ -529,7 +529,7 @@ TEST(FrontDoor, PipelinedRequestsAndExpectContinue) {
   {
     Raw c(server.port());
     const std::string body = plan_request().dump();
-    ASSERT_TRUE(c.send("POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+    ASSERT_TRUE(c.send("POST /v1/plan HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
                        "Expect: 100-continue\r\nContent-Length: " +
                        std::to_string(body.size()) + "\r\n\r\n"));
     const std::string interim = c.read_until(

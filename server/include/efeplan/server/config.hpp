@@ -19,7 +19,11 @@ struct Config {
   int threads = 16;             // threads executing requests (one request at a time each)
   int max_connections = 1024;   // open connections; beyond: 503 and close
   int max_inflight = 0;         // compute requests executing at once; 0: one per CPU
-  int max_queued = -1;          // compute requests waiting; -1: as many as max_inflight
+  int max_queued = -1;          // compute requests waiting; -1: no count limit
+  int queue_target_ms = 100;    // admission: acceptable queueing delay of compute requests
+  int queue_interval_ms = 500;  // admission: how long waits may stay above the target
+  std::string allowed_hosts;    // comma-separated Host names served (besides the defaults)
+  std::string allowed_origins;  // comma-separated Origins allowed (besides the server's own)
   int header_timeout_ms = 10000;   // a request's head, from its first byte
   int request_timeout_ms = 30000;  // its body, and writing its response
   int workers = 1;              // run workers: runs executing at once
@@ -60,5 +64,9 @@ std::string default_web_root();
 // The CPUs the process's affinity mask allows (at least 1): the default of
 // --max-inflight.
 int usable_cpus();
+
+// "a, B,c" -> {"a", "b", "c"}: a comma-separated flag value, trimmed and
+// lowercase (host names and origins compare case-insensitively).
+std::vector<std::string> split_list(const std::string& text);
 
 }  // namespace efeplan::server

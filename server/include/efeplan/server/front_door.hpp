@@ -1,28 +1,48 @@
 // The front door: efeplan-server's own connection handling in front of
-// cpp-httplib's request parser and router.
+// cpp-httplib's router.
 //
 // cpp-httplib 0.11.4 gives every connection a pool thread from accept to
 // close, times out per read (not per request) and queues without bound. Here
-// instead:
-//   - one reactor thread (epoll) holds every connection while its request is
-//     arriving; a thread is given a request only once its head and, for a
-//     Content-Length body within --max-body, its whole body are in memory. A
-//     client trickling its head gets no thread and is cut off after
-//     --header-timeout-ms (408); one trickling a body, after
-//     --request-timeout-ms;
-//   - compute requests (POST /v1/filter, efe, plan, landscape, runs) are
-//     admitted up to --max-inflight executing plus --max-queued waiting;
-//     beyond that the reactor answers 503 with Retry-After at once, without
-//     parsing the body. Every other request (/healthz, /metrics, reads,
-//     the dashboard) goes ahead of waiting compute requests;
-//   - at most --max-connections connections are open; a new one beyond that
-//     gets 503 and is closed;
-//   - a request head with a REMOTE_ADDR-style header (which cpp-httplib would
-//     let shadow the peer's address), two Content-Length headers, or both
-//     Content-Length and Transfer-Encoding is refused with 400 here;
-//   - reads and writes on a worker have an absolute deadline per request.
-// The worker then runs cpp-httplib's own process_request on a stream that
-// serves the buffered bytes first.
+// instead one reactor thread (epoll) owns every connection except while a
+// worker thread runs its request's handler, and each connection is in one
+// state of an explicit machine (FrontDoor::State):
+//
+//   kIdle --bytes--> kHead --head--> kBody / kChunked --body--> kQueued
+//     ^                |                  |                        |
+//     |          408 / 4xx / 5xx    408 / 413 / 400                v
+//     |                +-------> kLinger <-----------------+   kServing
+//     |                                                    |       |
+//     +---------- whole response written <-- kWriting <----+-------+
+//
+//  - kHead: the head (request line and headers) is read and parsed by
+//    parse_head() (http_head.hpp) within --header-timeout-ms of its first
+//    byte; check_head() applies the whole header policy (Host, Origin, the
+//    API key, the path, the body's size and type) before any body byte is
+//    read, and the front door answers a refusal itself.
+//  - kBody / kChunked: the body (Content-Length or chunked, de-chunked here)
+//    is read into memory within --request-timeout-ms and --max-body. A
+//    worker is only given a request that is entirely in memory, rewritten
+//    as canonical_request(), so cpp-httplib never reads the socket.
+//  - kQueued: waiting for a worker. Compute requests (is_compute_request on
+//    the decoded path) also wait for one of --max-inflight slots; they are
+//    admitted by queueing delay (admission.hpp, --queue-target-ms and
+//    --queue-interval-ms; optionally also by count, --max-queued), refused
+//    with 503 + Retry-After by the reactor otherwise. Every other request
+//    (/healthz, /metrics, reads, the dashboard) goes ahead of them.
+//  - kServing: a worker runs cpp-httplib's process_request; what it writes
+//    goes to the socket without blocking, and what the socket does not take
+//    at once is kept. The compute slot is released when the handler
+//    returns, whether or not the client reads its response.
+//  - kWriting: the reactor writes the rest of the response within
+//    --request-timeout-ms; a response cut off there is logged as cut off and
+//    counted (efeplan_http_responses_cut_off_total).
+//  - kLinger: after a response that ends the connection, the reactor reads
+//    and drops what the client still sends for a short while, so that the
+//    client reads the response instead of a reset.
+//
+// At most --max-connections connections are open (a new one beyond gets 503
+// and is closed), so memory for waiting requests is bounded by the
+// connection count times --max-body.
 #pragma once
 
 #include <sys/types.h>
@@ -41,29 +61,38 @@
 #include <thread>
 #include <vector>
 
+#include "efeplan/server/admission.hpp"
+#include "efeplan/server/http_head.hpp"
+
 namespace efeplan::server {
 
 struct FrontDoorOptions {
   int threads = 16;          // threads executing requests
   int max_connections = 1024;
   int max_inflight = 2;      // compute requests executing at once
-  int max_queued = 2;        // compute requests waiting for a slot
+  int max_queued = -1;       // compute requests that may wait; < 0: no count limit
+  std::chrono::milliseconds queue_target{100};    // acceptable queueing delay
+  std::chrono::milliseconds queue_interval{500};  // how long it may stay above
   std::chrono::milliseconds header_timeout{10000};   // first byte to end of head
   std::chrono::milliseconds request_timeout{30000};  // body reads, response writes
   std::chrono::milliseconds keep_alive_timeout{5000};  // idle between requests
   int keep_alive_max = 100;  // requests per connection
   std::size_t max_body = 1 << 20;
   std::size_t max_head = 64 * 1024;  // request line and headers
+  HeaderPolicy policy;               // Host, Origin, API key (max_body is set from above)
 };
 
-// What the front door reports about the requests it answers itself.
+// What the front door reports.
 struct FrontDoorEvents {
-  // A response written by the front door (408, 400, 431, 503): the method and
-  // path when known, the status, the reason code and the response's
-  // X-Request-Id.
+  // A response written by the front door itself (408, 400, 401, 403, 404,
+  // 413, 415, 421, 431, 501, 503): the method and path when known, the
+  // status, the reason code and the response's X-Request-Id.
   std::function<void(std::string_view method, std::string_view path, int status,
                      std::string_view code, std::string_view request_id)>
       answered;
+  // A response cut off at the write deadline; `route` is the route label
+  // the handler set.
+  std::function<void(std::string_view route)> cut_off;
 };
 
 // The JSON error body the front door writes for its own responses, in the
@@ -71,14 +100,15 @@ struct FrontDoorEvents {
 std::string front_door_error_body(std::string_view code, std::string_view message,
                                   std::string_view request_id);
 
-// True for the requests that compete for --max-inflight.
+// True for the requests that compete for --max-inflight; `path` is the
+// decoded, canonical path.
 bool is_compute_request(std::string_view method, std::string_view path);
 
 class FrontDoor {
  public:
-  // `serve` runs one request of a connection on a worker thread (it is
-  // HttpServer's call into cpp-httplib); see Connection below.
   struct Connection;
+  // Runs one request of a connection on a worker thread (HttpServer's call
+  // into cpp-httplib).
   using ServeFn = std::function<bool(Connection& conn, bool close_connection,
                                      bool& connection_closed)>;
 
@@ -97,63 +127,77 @@ class FrontDoor {
     int64_t open_connections = 0;
     int64_t compute_running = 0;
     int64_t compute_waiting = 0;
+    bool refusing = false;  // admission refuses compute requests now
   };
   [[nodiscard]] Stats stats() const;
 
-  // One client connection: the socket, the bytes read but not yet used, and
-  // the request being served.
+  enum class State { kIdle, kHead, kBody, kChunked, kQueued, kServing, kWriting, kLinger };
+
   struct Connection {
     int fd = -1;
-    std::string buffer;          // bytes read, not yet consumed
-    std::size_t consumed = 0;    // of buffer, by the current request
-    std::size_t region = 0;      // bytes of the current request in buffer (0: unknown)
-    bool whole = false;          // the current request is entirely in buffer
+    State state = State::kIdle;
+    std::string in;           // bytes read and not yet part of a parsed request
+    RequestHead head;         // of the current request (kBody on)
+    std::string path;         // its decoded, canonical path
     bool compute = false;
-    int served = 0;              // requests served on this connection
-    bool reading = false;        // part of a request has arrived
-    bool head_done = false;      // the head is complete; waiting for the body
-    bool eof = false;            // the client has closed its side
-    bool draining = false;       // answered and shut for writing; input is discarded
-    std::size_t need = 0;        // bytes of buffer the request needs (head + body)
-    std::chrono::steady_clock::time_point deadline;  // idle or head deadline
-    std::chrono::steady_clock::time_point read_deadline;
-    std::chrono::steady_clock::time_point write_deadline;
-    std::string method, path;
+    ChunkedBody chunks;
+    std::string body;
+    bool continue_sent = false;
+    std::string request;      // the canonical request cpp-httplib reads
+    std::size_t request_pos = 0;
+    std::string out;          // response bytes the socket did not take yet
+    std::size_t out_pos = 0;
+    std::size_t response_bytes = 0;  // of the current response, written or kept
+    std::size_t sent_bytes = 0;
+    bool close_after = false;  // close once the response is written
+    bool eof = false;          // the client has closed its side
+    int served = 0;            // requests served on this connection
+    std::chrono::steady_clock::time_point deadline;  // of the current state
+    std::chrono::steady_clock::time_point queued_at;
+    std::string access_line;   // the access-log line, written when the response is
+    std::string route;         // the route label of the current request
 
-    // Stream operations for cpp-httplib: buffered bytes first, then the
-    // socket, each bounded by the request's deadlines.
-    ssize_t read(char* out, std::size_t size);
+    // Stream operations for cpp-httplib: reads come from `request` only;
+    // writes never block (what the socket does not take is kept in `out`).
+    ssize_t read(char* dst, std::size_t size);
     ssize_t write(const char* data, std::size_t size);
-    [[nodiscard]] bool readable();
-    [[nodiscard]] bool writable() const;
+    [[nodiscard]] bool readable() const { return request_pos < request.size(); }
+    [[nodiscard]] bool writable() const { return fd >= 0; }
   };
 
  private:
-  enum class Head { kIncomplete, kReady, kClose };
-  Head examine(Connection& c);
   void reactor_loop();
   void worker_loop();
   void to_reactor(std::unique_ptr<Connection> c);
+  // Reads what the socket has (up to what one request may need).
+  void read_available(Connection& c) const;
+  // Moves a connection through kIdle / kHead / kBody / kChunked as far as
+  // its bytes allow; returns it when it stays with the reactor.
+  std::unique_ptr<Connection> advance(std::unique_ptr<Connection> c);
   // Hands a complete request to the workers, or refuses it for overload
-  // (503 + Retry-After). Returns the connection when it stays with the
-  // reactor: refused, kept open and still in the epoll set.
+  // (503 + Retry-After; the connection stays open and is returned).
   std::unique_ptr<Connection> dispatch(std::unique_ptr<Connection> c);
+  // Writes kept response bytes; true once all are written.
+  bool flush(Connection& c);
+  // The response is written: log it and read the next request or close.
+  std::unique_ptr<Connection> response_done(std::unique_ptr<Connection> c);
   void answer(Connection& c, int status, std::string_view code, std::string_view message,
               bool keep_open, std::string_view extra_headers = {});
+  // Answers an error and lingers; returns the lingering connection (or null).
+  std::unique_ptr<Connection> refuse(std::unique_ptr<Connection> c, const HeadError& e);
   void close_connection(std::unique_ptr<Connection> c);
-  // A request is answered and the connection stays open: drop its bytes,
-  // reset the per-request state and give the connection back to the reactor.
-  void next_request(std::unique_ptr<Connection> c);
   void reset_for_next(Connection& c) const;
   // After a response that ends the connection: shut it for writing and let
   // the reactor read and drop what the client still sends, for a bounded
-  // time, before closing. Closing with unread input would reset the
-  // connection, and the client could lose the response (say a 413 while it
-  // is still sending its body).
-  void linger(std::unique_ptr<Connection> c);
+  // time (kLinger), so the client reads the response rather than a reset.
+  // Returns the connection for the reactor to hold, or null when closed.
+  std::unique_ptr<Connection> linger(std::unique_ptr<Connection> c);
+  void watch(Connection& c, uint32_t events) const;
+  void unwatch(Connection& c) const;
   void wake_reactor() const;
 
   FrontDoorOptions options_;
+  HeadLimits limits_;
   FrontDoorEvents events_;
   ServeFn serve_;
   int epoll_fd_ = -1;
@@ -165,18 +209,23 @@ class FrontDoor {
   std::mutex incoming_mutex_;
   std::vector<std::unique_ptr<Connection>> incoming_;
 
-  // Requests ready for a worker.
+  // Requests ready for a worker, and compute admission.
   mutable std::mutex ready_mutex_;
   std::condition_variable ready_cv_;
   std::deque<std::unique_ptr<Connection>> light_;
   std::deque<std::unique_ptr<Connection>> compute_;
   int compute_running_ = 0;
-  int busy_workers_ = 0;
   bool workers_stop_ = false;
+  DelayAdmission admission_;
 
   std::vector<std::thread> workers_;
   std::thread reactor_;
   std::once_flag shutdown_once_;
 };
+
+// Writes a finished request's access-log line: at once, or, on a worker
+// serving a front-door connection, when its response has been written (with
+// "cut_off" and the bytes written when the write deadline cut it off).
+void write_access_line(const std::string& line);
 
 }  // namespace efeplan::server

@@ -20,9 +20,11 @@ namespace efeplan::server {
 
 // cpp-httplib's server behind efeplan's front door (front_door.hpp): the
 // accepted sockets go to the front door's reactor, and its worker threads
-// run cpp-httplib's request parser and router one complete request at a
-// time. Also a wider accept queue: 0.11.4 listens with a backlog of 5, so a
-// burst of new connections overflows it (set_backlog, after bind).
+// run cpp-httplib's request parser and router on one complete, canonical
+// request at a time. Also a wider accept queue: 0.11.4 listens with a
+// backlog of 5, so a burst of new connections overflows it (set_backlog,
+// after bind); and no SO_REUSEPORT, so a second server cannot bind a port
+// this one listens on.
 class HttpServer : public httplib::Server {
  public:
   HttpServer(FrontDoorOptions options, FrontDoorEvents events);

@@ -2,7 +2,9 @@
 // exposition format for GET /metrics.
 //
 // Routes are labelled by their pattern ("/v1/runs/{id}", "static",
-// "unmatched"), never by the raw path, so the label set stays bounded.
+// "unmatched"), never by the raw path, and methods by the ones HTTP defines
+// (any other is "other"), so the label set stays bounded whatever clients
+// send.
 #pragma once
 
 #include <array>
@@ -27,6 +29,10 @@ class Metrics {
   // /v1/plan), so that server overhead = latency - planner time.
   void observe_planner(std::string_view route, double seconds);
 
+  // A response cut off at the write deadline (the client did not read it).
+  void observe_cut_off(std::string_view route);
+  [[nodiscard]] uint64_t cut_off(std::string_view route) const;
+
   struct Gauge {
     std::string name;  // metric name
     std::string help;
@@ -49,6 +55,7 @@ class Metrics {
   std::map<std::tuple<std::string, std::string, int>, uint64_t, std::less<>> requests_;
   std::map<std::string, Histogram, std::less<>> latency_;
   std::map<std::string, std::pair<uint64_t, double>, std::less<>> planner_;
+  std::map<std::string, uint64_t, std::less<>> cut_off_;
 };
 
 }  // namespace efeplan::server

@@ -1,0 +1,33 @@
+// Admission by queueing delay (see admission.hpp).
+#include "efeplan/server/admission.hpp"
+
+namespace efeplan::server {
+
+void DelayAdmission::good(Clock::time_point now) {
+  above_since_.reset();
+  if (refusing_) {
+    refusing_ = false;
+    recovered_at_ = now;
+  }
+}
+
+void DelayAdmission::observe(Duration waited, Clock::time_point now) {
+  if (waited < target_) {
+    good(now);
+    return;
+  }
+  if (!above_since_) above_since_ = now;
+  const bool relapse = recovered_at_ && now - *recovered_at_ < interval_;
+  if (now - *above_since_ >= interval_ || relapse) refusing_ = true;
+}
+
+bool DelayAdmission::refuse(std::optional<Duration> oldest_wait, Clock::time_point now) {
+  if (oldest_wait) {
+    observe(*oldest_wait, now);
+  } else {
+    good(now);  // the queue is empty: whatever waited has been served
+  }
+  return refusing_;
+}
+
+}  // namespace efeplan::server
