@@ -30,4 +30,18 @@ bool DelayAdmission::refuse(std::optional<Duration> oldest_wait, Clock::time_poi
   return refusing_;
 }
 
+double WaitEstimate::cost_ms(std::string_view route) const {
+  const auto it = cost_.find(route);
+  return it == cost_.end() ? 0.0 : it->second;
+}
+
+void WaitEstimate::served(std::string_view route, double ms) {
+  auto it = cost_.find(route);
+  if (it == cost_.end()) {
+    cost_.emplace(std::string(route), ms);
+    return;
+  }
+  it->second += (ms - it->second) / 8.0;
+}
+
 }  // namespace efeplan::server

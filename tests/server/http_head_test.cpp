@@ -352,5 +352,24 @@ TEST(DelayAdmission, StuckSlotsAreSeenFromTheOldestWaiter) {
   EXPECT_TRUE(a.refuse(milliseconds(160), t0 + milliseconds(160)));
 }
 
+TEST(WaitEstimate, PredictsTheWaitFromTheQueuedWork) {
+  WaitEstimate e(2);
+  EXPECT_EQ(e.cost_ms("/v1/plan"), 0.0);
+  e.served("/v1/plan", 2.0);
+  EXPECT_DOUBLE_EQ(e.cost_ms("/v1/plan"), 2.0);
+  for (int i = 0; i < 200; ++i) e.served("/v1/plan", 4.0);
+  EXPECT_NEAR(e.cost_ms("/v1/plan"), 4.0, 1e-6);
+  e.served("/v1/landscape", 300.0);
+  // 100 plans and one landscape queued on 2 slots: (400 + 300) / 2 ms.
+  for (int i = 0; i < 100; ++i) e.queued(e.cost_ms("/v1/plan"));
+  e.queued(e.cost_ms("/v1/landscape"));
+  EXPECT_NEAR(e.wait_ms(), 350.0, 1e-6);
+  e.left(300.0);
+  for (int i = 0; i < 100; ++i) e.left(4.0);
+  EXPECT_NEAR(e.wait_ms(), 0.0, 1e-6);
+  e.left(5.0);  // never negative
+  EXPECT_EQ(e.wait_ms(), 0.0);
+}
+
 }  // namespace
 }  // namespace efeplan::server

@@ -12,11 +12,20 @@
 // refused at once, without a new interval of grace, so sustained overload
 // does not oscillate between refusing and a long queue.
 //
-// Times come from the caller, so the rule is unit-tested without a clock.
+// The measured rule reacts after an interval; WaitEstimate below predicts:
+// a compute request whose expected wait (the mean service time of each
+// request queued ahead of it, over the slots) is over the target is refused
+// at once, so that under a sudden open-loop flood the queue never holds much
+// more than the target's worth of work and refusals stay immediate.
+//
+// Times come from the caller, so the rules are unit-tested without a clock.
 #pragma once
 
 #include <chrono>
+#include <map>
 #include <optional>
+#include <string>
+#include <string_view>
 
 namespace efeplan::server {
 
@@ -49,6 +58,26 @@ class DelayAdmission {
   std::optional<Clock::time_point> above_since_;  // waits >= target since then
   std::optional<Clock::time_point> recovered_at_;  // refusing ended then
   bool refusing_ = false;
+};
+
+class WaitEstimate {
+ public:
+  explicit WaitEstimate(int slots) : slots_(slots > 0 ? slots : 1) {}
+  // Mean service time of a route's requests (an exponentially weighted
+  // mean, weight 1/8 for the newest), ms; 0 until one has been served.
+  [[nodiscard]] double cost_ms(std::string_view route) const;
+  // A request of that cost joined / left the queue.
+  void queued(double cost_ms) { queued_ms_ += cost_ms; }
+  void left(double cost_ms) { queued_ms_ = queued_ms_ > cost_ms ? queued_ms_ - cost_ms : 0.0; }
+  // A request of `route` took `ms` to serve.
+  void served(std::string_view route, double ms);
+  // The wait a request arriving now can expect, ms.
+  [[nodiscard]] double wait_ms() const { return queued_ms_ / slots_; }
+
+ private:
+  int slots_;
+  double queued_ms_ = 0;
+  std::map<std::string, double, std::less<>> cost_;
 };
 
 }  // namespace efeplan::server

@@ -25,9 +25,10 @@
 //    as canonical_request(), so cpp-httplib never reads the socket.
 //  - kQueued: waiting for a worker. Compute requests (is_compute_request on
 //    the decoded path) also wait for one of --max-inflight slots; they are
-//    admitted by queueing delay (admission.hpp, --queue-target-ms and
-//    --queue-interval-ms; optionally also by count, --max-queued), refused
-//    with 503 + Retry-After by the reactor otherwise. Every other request
+//    admitted by queueing delay (admission.hpp: the expected wait and the
+//    measured waits against --queue-target-ms over --queue-interval-ms;
+//    optionally also by count, --max-queued), refused with 503 +
+//    Retry-After by the reactor otherwise. Every other request
 //    (/healthz, /metrics, reads, the dashboard) goes ahead of them.
 //  - kServing: a worker runs cpp-httplib's process_request; what it writes
 //    goes to the socket without blocking, and what the socket does not take
@@ -154,6 +155,7 @@ class FrontDoor {
     int served = 0;            // requests served on this connection
     std::chrono::steady_clock::time_point deadline;  // of the current state
     std::chrono::steady_clock::time_point queued_at;
+    double expected_ms = 0;    // its route's mean service time when it was queued
     std::string access_line;   // the access-log line, written when the response is
     std::string route;         // the route label of the current request
 
@@ -217,6 +219,7 @@ class FrontDoor {
   int compute_running_ = 0;
   bool workers_stop_ = false;
   DelayAdmission admission_;
+  WaitEstimate estimate_;
 
   std::vector<std::thread> workers_;
   std::thread reactor_;
