@@ -69,8 +69,9 @@ const std::vector<Option>& options() {
        "--max-connections bounds the queue)",
        [](Config& c, const std::string&, long long v) { c.max_queued = static_cast<int>(v); }},
       {"queue-target-ms", "EFEPLAN_QUEUE_TARGET_MS", Kind::kInt, 1, 600000,
-       "queueing delay a compute request may see; when every compute request has waited "
-       "longer for --queue-interval-ms, new ones get 503 with Retry-After (default 100)",
+       "queueing delay a compute request may see: one expected to wait longer, or any "
+       "while every one has waited longer for --queue-interval-ms, gets 503 with "
+       "Retry-After (default 200)",
        [](Config& c, const std::string&, long long v) {
          c.queue_target_ms = static_cast<int>(v);
        }},

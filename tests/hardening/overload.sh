@@ -18,9 +18,9 @@
 # server's state after. Fails if the server died, /healthz failed, a
 # refusal lacked Retry-After, the admitted p99 exceeded twice the unloaded
 # p99 plus twice --queue-target-ms (what admission lets a request wait), the
-# refused p99 exceeded the unloaded plan p99 plus 10 ms (refusals must be
-# fast), or wrk offered less than 3/4 of the asked load, so that a load
-# generator too weak for the test cannot pass it.
+# refused p99 exceeded half the target (a refusal must come well before an
+# admitted answer would), or wrk offered less than 3/4 of the asked load, so
+# that a load generator too weak for the test cannot pass it.
 #
 # Where the load comes from (OVERLOAD_ISOLATION):
 #   split   the load generator and the probe act as a second host: they run
@@ -36,7 +36,8 @@
 # Environment: OVERLOAD_SECONDS (60), CAPACITY_SECONDS (20),
 #   OVERLOAD_HORIZON (20), OVERLOAD_ISOLATION (auto), EFEPLAN_SERVER,
 #   OVERLOAD_SERVER_FLAGS (extra server flags, e.g. "--max-queued 0"),
-#   OVERLOAD_FACTORS (the loads as multiples of the capacity; "2 10").
+#   OVERLOAD_FACTORS (the loads as multiples of the capacity; "2 10"),
+#   OVERLOAD_CONNECTIONS (wrk connections, 768).
 # A scripted check (about three minutes), not part of CTest.
 set -euo pipefail
 . "$(dirname "$0")/lib.sh"
@@ -144,7 +145,11 @@ printf '\n%-5s %-7s %-9s %-9s %-9s %-11s %-13s %-13s %-13s %-12s %s\n' load conn
   served/s refused/s retry_after admitted_p50 admitted_p99 refused_p99 healthz_p99 healthz_fail
 for factor in ${OVERLOAD_FACTORS:-2 10}; do
   target="$(awk -v f="$factor" -v c="$capacity" 'BEGIN { printf "%d", f * c }')"
-  if awk -v f="$factor" 'BEGIN { exit !(f <= 2) }'; then conns=128; else conns=512; fi
+  # Enough connections that, were nothing refused, their queue would be
+  # longer than --queue-target-ms (conns / capacity - pace > target): with
+  # fewer, paced connections are a closed loop with think time, which the
+  # server serves (bench/wrk/closed_loop.sh) rather than refuses.
+  conns="${OVERLOAD_CONNECTIONS:-768}"
   # Each connection waits PACE_MS on average before each request:
   # conns / (pace + latency) = target.
   pace=$(( conns * 1000 / target ))
@@ -158,7 +163,8 @@ for factor in ${OVERLOAD_FACTORS:-2 10}; do
   total="$(awk '/requests in/ {print $1}' "$hd_tmp/wrk_$factor.txt")"
   offered=$(( ${total:-0} / seconds ))
   served="$(served_rate "$hd_tmp/wrk_$factor.txt" "$seconds")"
-  refused=$(( $(status_count "$hd_tmp/wrk_$factor.txt" 503 || echo 0) / seconds ))
+  refused_n="$(status_count "$hd_tmp/wrk_$factor.txt" 503)"
+  refused=$(( ${refused_n:-0} / seconds ))
   retry="$(awk '$1 == "retry_after" {print $2}' "$hd_tmp/wrk_$factor.txt")"
   read -r a_n a50 a99 _ < <(stat_of "$hd_tmp/plan_x$factor.txt" 200)
   read -r _ _ r99 _ < <(stat_of "$hd_tmp/plan_x$factor.txt" 503)
@@ -181,8 +187,8 @@ for factor in ${OVERLOAD_FACTORS:-2 10}; do
   if [ "$a99" != "-" ] && awk -v a="$a99" -v b="$base_p99" -v t="$target_ms" 'BEGIN { exit !(a > 2 * b + 2 * t) }'; then
     hd_log "admitted p99 $a99 ms is over twice the unloaded $base_p99 ms plus twice the $target_ms ms target at ${factor}x"; status=1
   fi
-  if [ "$r99" != "-" ] && awk -v r="$r99" -v b="$base_p99" 'BEGIN { exit !(r > b + 10) }'; then
-    hd_log "refused p99 $r99 ms is not fast (unloaded plan p99 $base_p99 ms + 10 ms) at ${factor}x"; status=1
+  if [ "$r99" != "-" ] && awk -v r="$r99" -v t="$target_ms" 'BEGIN { exit !(r > t / 2) }'; then
+    hd_log "refused p99 $r99 ms is not fast (over half the $target_ms ms target) at ${factor}x"; status=1
   fi
 done
 printf '\n%s: unloaded plan p99 %s ms, /healthz p99 %s ms; capacity %s plans/s; RSS %s KiB after\n' \

@@ -161,7 +161,7 @@ TEST(Config, AdmissionAndHostFlags) {
   auto no_env = [](const char*) -> std::optional<std::string> { return std::nullopt; };
   auto r = parse_config({}, no_env);
   ASSERT_TRUE(r.config);
-  EXPECT_EQ(r.config->queue_target_ms, 100);
+  EXPECT_EQ(r.config->queue_target_ms, 200);
   EXPECT_EQ(r.config->queue_interval_ms, 500);
   r = parse_config({"--queue-target-ms", "7", "--queue-interval-ms", "250", "--max-queued", "3",
                     "--allowed-hosts", " Efeplan.Example ,b.example,,", "--allowed-origins",

@@ -20,7 +20,7 @@ struct Config {
   int max_connections = 1024;   // open connections; beyond: 503 and close
   int max_inflight = 0;         // compute requests executing at once; 0: one per CPU
   int max_queued = -1;          // compute requests waiting; -1: no count limit
-  int queue_target_ms = 100;    // admission: acceptable queueing delay of compute requests
+  int queue_target_ms = 200;    // admission: acceptable queueing delay of compute requests
   int queue_interval_ms = 500;  // admission: how long waits may stay above the target
   std::string allowed_hosts;    // comma-separated Host names served (besides the defaults)
   std::string allowed_origins;  // comma-separated Origins allowed (besides the server's own)

@@ -72,7 +72,7 @@ struct FrontDoorOptions {
   int max_connections = 1024;
   int max_inflight = 2;      // compute requests executing at once
   int max_queued = -1;       // compute requests that may wait; < 0: no count limit
-  std::chrono::milliseconds queue_target{100};    // acceptable queueing delay
+  std::chrono::milliseconds queue_target{200};    // acceptable queueing delay
   std::chrono::milliseconds queue_interval{500};  // how long it may stay above
   std::chrono::milliseconds header_timeout{10000};   // first byte to end of head
   std::chrono::milliseconds request_timeout{30000};  // body reads, response writes
