@@ -1,6 +1,8 @@
 // Admission by queueing delay (see admission.hpp).
 #include "efeplan/server/admission.hpp"
 
+#include <algorithm>
+
 namespace efeplan::server {
 
 void DelayAdmission::good(Clock::time_point now) {
@@ -41,7 +43,10 @@ void WaitEstimate::served(std::string_view route, double ms) {
     cost_.emplace(std::string(route), ms);
     return;
   }
-  it->second += (ms - it->second) / 8.0;
+  // A sample is at most four times the mean: a request that was merely
+  // descheduled (a busy machine) moves the mean by at most 3/8, while a
+  // route whose cost really grew gets there within a few dozen requests.
+  it->second += (std::min(ms, 4.0 * it->second) - it->second) / 8.0;
 }
 
 }  // namespace efeplan::server

@@ -359,6 +359,14 @@ TEST(WaitEstimate, PredictsTheWaitFromTheQueuedWork) {
   EXPECT_DOUBLE_EQ(e.cost_ms("/v1/plan"), 2.0);
   for (int i = 0; i < 200; ++i) e.served("/v1/plan", 4.0);
   EXPECT_NEAR(e.cost_ms("/v1/plan"), 4.0, 1e-6);
+  // One descheduled request moves the mean by at most 3/8.
+  WaitEstimate f(1);
+  f.served("/v1/efe", 1.0);
+  f.served("/v1/efe", 500.0);
+  EXPECT_NEAR(f.cost_ms("/v1/efe"), 1.375, 1e-9);
+  // A cost that really grew is followed within a few dozen requests.
+  for (int i = 0; i < 60; ++i) f.served("/v1/efe", 100.0);
+  EXPECT_NEAR(f.cost_ms("/v1/efe"), 100.0, 1.0);
   e.served("/v1/landscape", 300.0);
   // 100 plans and one landscape queued on 2 slots: (400 + 300) / 2 ms.
   for (int i = 0; i < 100; ++i) e.queued(e.cost_ms("/v1/plan"));

@@ -64,7 +64,8 @@ class WaitEstimate {
  public:
   explicit WaitEstimate(int slots) : slots_(slots > 0 ? slots : 1) {}
   // Mean service time of a route's requests (an exponentially weighted
-  // mean, weight 1/8 for the newest), ms; 0 until one has been served.
+  // mean, weight 1/8 for the newest, each sample at most four times the
+  // mean), ms; 0 until one has been served.
   [[nodiscard]] double cost_ms(std::string_view route) const;
   // A request of that cost joined / left the queue.
   void queued(double cost_ms) { queued_ms_ += cost_ms; }
