@@ -32,21 +32,18 @@ bool DelayAdmission::refuse(std::optional<Duration> oldest_wait, Clock::time_poi
   return refusing_;
 }
 
-double WaitEstimate::cost_ms(std::string_view route) const {
-  const auto it = cost_.find(route);
-  return it == cost_.end() ? 0.0 : it->second;
+void WaitEstimate::completed(Clock::time_point now) {
+  done_[count_ % kWindow] = now;
+  ++count_;
 }
 
-void WaitEstimate::served(std::string_view route, double ms) {
-  auto it = cost_.find(route);
-  if (it == cost_.end()) {
-    cost_.emplace(std::string(route), ms);
-    return;
-  }
-  // A sample is at most four times the mean: a request that was merely
-  // descheduled (a busy machine) moves the mean by at most 3/8, while a
-  // route whose cost really grew gets there within a few dozen requests.
-  it->second += (std::min(ms, 4.0 * it->second) - it->second) / 8.0;
+double WaitEstimate::wait_ms(long waiting) const {
+  if (count_ < kMinSamples || waiting <= 0) return 0.0;
+  const std::size_t n = std::min(count_, kWindow);
+  const Clock::time_point newest = done_[(count_ - 1) % kWindow];
+  const Clock::time_point oldest = done_[(count_ - n) % kWindow];
+  const double span_ms = std::chrono::duration<double, std::milli>(newest - oldest).count();
+  return static_cast<double>(waiting) * span_ms / static_cast<double>(n - 1);
 }
 
 }  // namespace efeplan::server

@@ -175,15 +175,13 @@ FrontDoor::FrontDoor(FrontDoorOptions options, FrontDoorEvents events, ServeFn s
     : options_(std::move(options)),
       events_(std::move(events)),
       serve_(std::move(serve)),
-      admission_(options_.queue_target, options_.queue_interval),
-      estimate_(1) {
+      admission_(options_.queue_target, options_.queue_interval) {
   options_.threads = std::max(options_.threads, 1);
   options_.max_inflight = std::max(options_.max_inflight, 1);
   // One thread always stays free of compute requests for /healthz and reads.
   if (options_.threads > 1) {
     options_.max_inflight = std::min(options_.max_inflight, options_.threads - 1);
   }
-  estimate_ = WaitEstimate(options_.max_inflight);
   options_.policy.max_body = options_.max_body;
   limits_.max_head = options_.max_head;
   limits_.max_body = options_.max_body;
@@ -500,7 +498,7 @@ std::unique_ptr<FrontDoor::Connection> FrontDoor::dispatch(std::unique_ptr<Conne
     const bool slow = admission_.refuse(oldest, now);
     const bool full = options_.max_queued >= 0 && compute_running_ >= options_.max_inflight &&
                       waiting >= options_.max_queued;
-    const double expected_wait = estimate_.wait_ms();
+    const double expected_wait = estimate_.wait_ms(waiting);
     if (full) {
       why = "the server is at its limit of " + std::to_string(options_.max_queued) +
             " waiting compute requests (--max-queued); retry later";
@@ -530,8 +528,6 @@ std::unique_ptr<FrontDoor::Connection> FrontDoor::dispatch(std::unique_ptr<Conne
   c->state = State::kQueued;
   c->queued_at = now;
   if (c->compute) {
-    c->expected_ms = estimate_.cost_ms(c->path);
-    estimate_.queued(c->expected_ms);
     compute_.push_back(std::move(c));
   } else {
     light_.push_back(std::move(c));
@@ -545,6 +541,7 @@ void FrontDoor::worker_loop() {
   for (;;) {
     std::unique_ptr<Connection> c;
     bool stop_now = false;
+    bool shed = false;
     {
       std::unique_lock lock(ready_mutex_);
       stop_now = workers_stop_;
@@ -559,12 +556,30 @@ void FrontDoor::worker_loop() {
         c = std::move(compute_.front());
         compute_.pop_front();
         const auto now = Clock::now();
-        admission_.on_dequeue(now - c->queued_at, now);
-        estimate_.left(c->expected_ms);
-        ++compute_running_;
+        const auto waited = now - c->queued_at;
+        admission_.on_dequeue(waited, now);
+        // While overloaded, a request that has waited past the target and
+        // the interval is refused rather than run: the backlog admitted
+        // before either rule took effect (a cold start, a route whose cost
+        // jumped) must not keep admitted requests waiting behind it.
+        shed = admission_.refusing() &&
+               waited >= options_.queue_target + options_.queue_interval;
+        if (!shed) ++compute_running_;
       } else {
         return;  // stopping and nothing left
       }
+    }
+    if (shed) {
+      c->state = State::kIdle;
+      answer(*c, 503, "overloaded",
+             "the server is overloaded: this request waited over --queue-target-ms + "
+             "--queue-interval-ms (" +
+                 std::to_string((options_.queue_target + options_.queue_interval).count()) +
+                 " ms) for a compute slot; retry later",
+             !c->eof, "Retry-After: 1\r\n");
+      reset_for_next(*c);
+      to_reactor(std::move(c));
+      continue;
     }
     const bool compute = c->compute;
     c->state = State::kServing;
@@ -572,7 +587,6 @@ void FrontDoor::worker_loop() {
     bool closed = false;
     bool ok = false;
     t_serving = c.get();
-    const auto started = Clock::now();
     try {
       ok = serve_(*c, last, closed);
     } catch (...) {
@@ -582,12 +596,10 @@ void FrontDoor::worker_loop() {
     if (compute) {
       // The handler is done: its slot is free, whether or not the client
       // ever reads the response.
-      const double ms =
-          std::chrono::duration<double, std::milli>(Clock::now() - started).count();
       {
         std::lock_guard lock(ready_mutex_);
         --compute_running_;
-        estimate_.served(c->path, ms);
+        estimate_.completed(Clock::now());
       }
       ready_cv_.notify_one();
     }

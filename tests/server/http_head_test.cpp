@@ -352,31 +352,24 @@ TEST(DelayAdmission, StuckSlotsAreSeenFromTheOldestWaiter) {
   EXPECT_TRUE(a.refuse(milliseconds(160), t0 + milliseconds(160)));
 }
 
-TEST(WaitEstimate, PredictsTheWaitFromTheQueuedWork) {
-  WaitEstimate e(2);
-  EXPECT_EQ(e.cost_ms("/v1/plan"), 0.0);
-  e.served("/v1/plan", 2.0);
-  EXPECT_DOUBLE_EQ(e.cost_ms("/v1/plan"), 2.0);
-  for (int i = 0; i < 200; ++i) e.served("/v1/plan", 4.0);
-  EXPECT_NEAR(e.cost_ms("/v1/plan"), 4.0, 1e-6);
-  // One descheduled request moves the mean by at most 3/8.
-  WaitEstimate f(1);
-  f.served("/v1/efe", 1.0);
-  f.served("/v1/efe", 500.0);
-  EXPECT_NEAR(f.cost_ms("/v1/efe"), 1.375, 1e-9);
-  // A cost that really grew is followed within a few dozen requests.
-  for (int i = 0; i < 60; ++i) f.served("/v1/efe", 100.0);
-  EXPECT_NEAR(f.cost_ms("/v1/efe"), 100.0, 1.0);
-  e.served("/v1/landscape", 300.0);
-  // 100 plans and one landscape queued on 2 slots: (400 + 300) / 2 ms.
-  for (int i = 0; i < 100; ++i) e.queued(e.cost_ms("/v1/plan"));
-  e.queued(e.cost_ms("/v1/landscape"));
-  EXPECT_NEAR(e.wait_ms(), 350.0, 1e-6);
-  e.left(300.0);
-  for (int i = 0; i < 100; ++i) e.left(4.0);
-  EXPECT_NEAR(e.wait_ms(), 0.0, 1e-6);
-  e.left(5.0);  // never negative
-  EXPECT_EQ(e.wait_ms(), 0.0);
+TEST(WaitEstimate, PredictsTheWaitFromRecentCompletions) {
+  WaitEstimate e;
+  const auto t0 = DelayAdmission::Clock::now();
+  // Too few completions to say: no estimate (the measured rule covers it).
+  for (int i = 0; i < 63; ++i) e.completed(t0 + milliseconds(i));
+  EXPECT_EQ(e.wait_ms(100), 0.0);
+  // One completion every 2 ms: 100 waiting means about 200 ms.
+  WaitEstimate f;
+  for (int i = 0; i < 200; ++i) f.completed(t0 + milliseconds(2 * i));
+  EXPECT_NEAR(f.wait_ms(100), 200.0, 1e-6);
+  EXPECT_EQ(f.wait_ms(0), 0.0);
+  // One late completion (a descheduled request) moves it by 1/63 of its delay.
+  f.completed(t0 + milliseconds(2 * 199 + 128));
+  EXPECT_NEAR(f.wait_ms(100), 100.0 * (2.0 * 62 + 128) / 63.0, 1e-6);
+  // The rate follows the last 64 completions: a slower server is seen
+  // within them.
+  for (int i = 1; i <= 64; ++i) f.completed(t0 + milliseconds(2 * 199 + 128 + 10 * i));
+  EXPECT_NEAR(f.wait_ms(10), 100.0, 1e-6);
 }
 
 }  // namespace

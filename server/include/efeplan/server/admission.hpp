@@ -13,19 +13,21 @@
 // does not oscillate between refusing and a long queue.
 //
 // The measured rule reacts after an interval; WaitEstimate below predicts:
-// a compute request whose expected wait (the mean service time of each
-// request queued ahead of it, over the slots) is over the target is refused
-// at once, so that under a sudden open-loop flood the queue never holds much
-// more than the target's worth of work and refusals stay immediate.
+// a compute request whose expected wait (the requests queued ahead of it
+// times the recent interval between completions) is over the target is
+// refused at once, so that under a sudden open-loop flood the queue never
+// holds much more than the target's worth of work and refusals stay
+// immediate. Completions, not service times, are measured: a request
+// descheduled on a busy machine does not make the estimate jump, and the
+// rate already counts every slot.
 //
 // Times come from the caller, so the rules are unit-tested without a clock.
 #pragma once
 
+#include <array>
 #include <chrono>
-#include <map>
+#include <cstddef>
 #include <optional>
-#include <string>
-#include <string_view>
 
 namespace efeplan::server {
 
@@ -62,23 +64,22 @@ class DelayAdmission {
 
 class WaitEstimate {
  public:
-  explicit WaitEstimate(int slots) : slots_(slots > 0 ? slots : 1) {}
-  // Mean service time of a route's requests (an exponentially weighted
-  // mean, weight 1/8 for the newest, each sample at most four times the
-  // mean), ms; 0 until one has been served.
-  [[nodiscard]] double cost_ms(std::string_view route) const;
-  // A request of that cost joined / left the queue.
-  void queued(double cost_ms) { queued_ms_ += cost_ms; }
-  void left(double cost_ms) { queued_ms_ = queued_ms_ > cost_ms ? queued_ms_ - cost_ms : 0.0; }
-  // A request of `route` took `ms` to serve.
-  void served(std::string_view route, double ms);
-  // The wait a request arriving now can expect, ms.
-  [[nodiscard]] double wait_ms() const { return queued_ms_ / slots_; }
+  using Clock = std::chrono::steady_clock;
+  // A compute request finished at `now`.
+  void completed(Clock::time_point now);
+  // The wait a request arriving now can expect behind `waiting` others:
+  // each takes, on average, the recent interval between completions (over
+  // the last kWindow of them), ms; 0 until kMinSamples have completed (the
+  // first ones after a start are slow and few; the measured rule covers
+  // that time).
+  [[nodiscard]] double wait_ms(long waiting) const;
+
+  static constexpr std::size_t kWindow = 64;
+  static constexpr std::size_t kMinSamples = kWindow;
 
  private:
-  int slots_;
-  double queued_ms_ = 0;
-  std::map<std::string, double, std::less<>> cost_;
+  std::array<Clock::time_point, kWindow> done_{};
+  std::size_t count_ = 0;  // completions recorded (all time)
 };
 
 }  // namespace efeplan::server

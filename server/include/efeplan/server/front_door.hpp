@@ -155,7 +155,6 @@ class FrontDoor {
     int served = 0;            // requests served on this connection
     std::chrono::steady_clock::time_point deadline;  // of the current state
     std::chrono::steady_clock::time_point queued_at;
-    double expected_ms = 0;    // its route's mean service time when it was queued
     std::string access_line;   // the access-log line, written when the response is
     std::string route;         // the route label of the current request
 
