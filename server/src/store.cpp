@@ -1,6 +1,8 @@
 // The SQLite run store (see store.hpp for the durability choices).
 #include "efeplan/server/store.hpp"
 
+#include <cstdio>
+
 #include <fcntl.h>
 #include <sqlite3.h>
 #include <sys/statvfs.h>
@@ -276,6 +278,36 @@ Store::Store(std::filesystem::path path, Options options)
     disk_full_ = !take_reserve();
   }
   migrate();
+  enable_incremental_vacuum();
+}
+
+void Store::enable_incremental_vacuum() {
+  std::lock_guard lock(write_mutex_);
+  {
+    auto s = writer_->prepare("PRAGMA auto_vacuum");
+    if (s.step() && s.i32(0) == 2) return;  // INCREMENTAL already
+  }
+  // Freed pages go back to the file system (delete_run runs
+  // incremental_vacuum). The setting takes effect through a VACUUM: on a new
+  // file at once; on a file made before it was set, VACUUM rebuilds it,
+  // which needs room for a copy: without it the file keeps working as before
+  // and the next start tries again. (Setting the pragma alone writes, so it
+  // is not done when the file has it already: a start on a full disk.)
+  try {
+    writer_->exec("PRAGMA auto_vacuum = INCREMENTAL");
+    writer_->exec("VACUUM");
+  } catch (const StoreError& e) {
+    std::fprintf(stderr, "store: %s stays without incremental vacuum for now: %s\n",
+                 path_.c_str(), e.what());
+  }
+}
+
+void Store::checkpoint_truncate() {
+  try {
+    writer_->exec("PRAGMA wal_checkpoint(TRUNCATE)");
+  } catch (const StoreError& e) {
+    if (!e.disk_full() && !e.busy()) throw;
+  }
 }
 
 bool Store::take_reserve() {
@@ -372,6 +404,10 @@ std::unique_ptr<Store::Connection> Store::open_connection(bool writer) const {
   sqlite3_busy_timeout(db, options_.busy_timeout_ms);
   sqlite3_extended_result_codes(db, 1);
   c->exec("PRAGMA foreign_keys = ON");
+  // Debian builds SQLite with secure_delete on: every freed page would be
+  // overwritten, so deleting a run would write as much as it frees, and on
+  // a full disk could not commit. Off, a DELETE writes a few b-tree pages.
+  c->exec("PRAGMA secure_delete = OFF");
   if (writer) {
     {
       auto s = c->prepare("PRAGMA journal_mode = WAL");
@@ -535,13 +571,25 @@ bool Store::fail_run(const std::string& id, const std::string& status, const std
 }
 
 bool Store::delete_run(const std::string& id) {
-  return write(Write::kStatus, [&] {
+  const bool changed = write(Write::kStatus, [&] {
     Transaction txn(*writer_);
     writer_->prepare("DELETE FROM runs WHERE id = ?1").bind(1, id).run();
-    const bool changed = writer_->changes() > 0;
+    const bool removed = writer_->changes() > 0;
+    // In the same transaction, the freed pages leave the file: its commit
+    // records the smaller size, so the -wal gets only the pages that stay
+    // (a few b-tree pages, and those moved down), never the freed ones, and
+    // the checkpoint below writes nothing past the new end. A DELETE alone
+    // would leave the file as large, and on a full disk its checkpoint
+    // could not even copy the -wal back.
+    if (removed) writer_->exec("PRAGMA incremental_vacuum");
     txn.commit();
-    return changed;
+    return removed;
   });
+  if (changed) {
+    std::lock_guard lock(write_mutex_);
+    checkpoint_truncate();  // the -wal's space back too
+  }
+  return changed;
 }
 
 int Store::mark_interrupted(const std::string& message) {
@@ -658,6 +706,7 @@ std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter&
   }
   s.bind(4, filter.limit).bind(5, filter.offset);
   std::vector<TrialRecord> out;
+  std::size_t bytes = 0;
   while (s.step()) {
     TrialRecord t;
     t.agent = s.i32(0);
@@ -666,9 +715,30 @@ std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter&
     t.ok = s.i32(3) != 0;
     t.message = s.text(4);
     t.data = s.text(5);
+    bytes += t.data.size();
     out.push_back(std::move(t));
+    if (filter.max_bytes > 0 && bytes >= filter.max_bytes) break;
   }
   return out;
+}
+
+int64_t Store::count_trials(const std::string& id, const TrialFilter& filter) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT COUNT(*) FROM trials t JOIN runs r ON r.seq = t.run_seq "
+      "WHERE r.id = ?1 AND (?2 IS NULL OR t.agent_name = ?2) AND (?3 IS NULL OR t.rep = ?3)");
+  s.bind(1, id);
+  if (filter.agent_name) {
+    s.bind(2, *filter.agent_name);
+  } else {
+    s.bind_null(2);
+  }
+  if (filter.rep) {
+    s.bind(3, *filter.rep);
+  } else {
+    s.bind_null(3);
+  }
+  return s.step() ? s.i64(0) : 0;
 }
 
 int64_t Store::count_trials(const std::string& id) const {

@@ -210,7 +210,7 @@ TEST(DiskFull, WritesAnswer507ReadsKeepWorkingAndTheDatabaseRecovers) {
     const int big_total = (*big_run_end)["progress"].value("total", -1);
     EXPECT_GT(big_completed, 0);
     EXPECT_LT(big_completed, big_total);
-    const auto t = get(server, "/v1/runs/" + big + "/trajectories");
+    const auto t = get(server, "/v1/runs/" + big + "/trajectories?limit=200");
     ASSERT_TRUE(t && t->status == 200);
     EXPECT_EQ(static_cast<int>(t->body["trajectories"].size()), big_completed);
     for (const json& e : t->body["trajectories"]) EXPECT_EQ(trial_shape_problem(e, 30), "");
@@ -318,6 +318,92 @@ TEST(DiskFull, WritesAnswer507ReadsKeepWorkingAndTheDatabaseRecovers) {
         filled_while_down / kKiB, restart_full_ms, verdict.c_str(),
         wal_ec ? 0 : wal_after_stop / kKiB);
   }
+}
+
+// The run that filled the disk is deleted on the full disk: the DELETE
+// commits (204), its space goes back to the file system, and new runs are
+// stored again; /healthz and a plan answer quickly throughout.
+TEST(DiskFull, DeletingTheRunThatFilledTheDiskFreesItsSpace) {
+  TempDir dir;
+  const fs::path disk = dir.path() / "disk";
+  Tmpfs tmpfs(disk);
+  ASSERT_EQ(tmpfs.error(), "");
+  const fs::path db = disk / "runs.db";
+  const fs::path filler = disk / "filler";
+  ServerProcess server(dir.path(), {"--db", db.string(), "--web-root",
+                                    (dir.path() / "web").string(), "--workers", "1"});
+  server.start();
+  ASSERT_FALSE(HasFatalFailure());
+  // Debian's SQLite defaults: secure_delete on, auto_vacuum off. The store's
+  // file has incremental vacuum.
+  const SqlResult vacuum = sql(db, "PRAGMA auto_vacuum");
+  ASSERT_EQ(vacuum.rows.size(), 1U) << vacuum.error;
+  EXPECT_EQ(vacuum.rows[0].at(0), "2");
+
+  // A filler leaves room for part of a big run; the run fills the rest.
+  const std::uintmax_t room_for_run = 900 * kKiB;
+  const std::uintmax_t avail = available(disk);
+  ASSERT_GT(avail, room_for_run + 2 * kStoreReserve);
+  take_space(filler, avail - room_for_run - kStoreReserve);
+  auto r = post(server, "/v1/runs", big_run());
+  ASSERT_TRUE(r && r->status == 202) << (r ? r->text : "no answer");
+  const std::string big = r->body["id"].get<std::string>();
+  const auto end = wait_finished(server, big, 90s);
+  ASSERT_TRUE(end);
+  EXPECT_EQ(end->value("error", std::string()), "disk_full") << end->dump();
+  const int stored = (*end)["progress"].value("completed", -1);
+  EXPECT_GT(stored, 0);
+  const std::uintmax_t free_full = available(disk);
+  r = post(server, "/v1/runs", small_run(1));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 507) << r->text;
+
+  // DELETE on the full disk.
+  const auto t0 = Clock::now();
+  auto c = server.client();
+  auto d = c.Delete(("/v1/runs/" + big).c_str());
+  const double delete_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->status, 204) << d->body;
+  const std::uintmax_t free_after = available(disk);
+  std::error_code ec;
+  const std::uintmax_t db_after = fs::file_size(db, ec);
+  std::error_code wal_ec;
+  const std::uintmax_t wal_after = fs::file_size(db.string() + "-wal", wal_ec);
+  EXPECT_GT(free_after, free_full + 300 * kKiB)
+      << free_full / kKiB << " KiB free before the delete, " << free_after / kKiB
+      << " after; database " << db_after / kKiB << " KiB, -wal " << wal_after / kKiB
+      << " KiB\n" << server.stderr_text().substr(server.stderr_text().size() > 3000 ? server.stderr_text().size() - 3000 : 0);
+  EXPECT_EQ(get(server, "/v1/runs/" + big)->status, 404);
+
+  // Meanwhile and after: a legitimate client is served at once.
+  auto t1 = Clock::now();
+  const auto health = get(server, "/healthz");
+  const double health_ms = std::chrono::duration<double, std::milli>(Clock::now() - t1).count();
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+  EXPECT_LT(health_ms, 300.0);
+  t1 = Clock::now();
+  const auto plan = post(server, "/v1/plan", plan_request());
+  const double plan_ms = std::chrono::duration<double, std::milli>(Clock::now() - t1).count();
+  ASSERT_TRUE(plan);
+  EXPECT_EQ(plan->status, 200);
+  EXPECT_LT(plan_ms, 1000.0);
+
+  // New runs are stored again, on the space the delete gave back.
+  r = post(server, "/v1/runs", small_run(2));
+  ASSERT_TRUE(r && r->status == 202) << (r ? r->text : "no answer");
+  const auto fits = wait_finished(server, r->body["id"].get<std::string>(), 60s);
+  ASSERT_TRUE(fits);
+  EXPECT_EQ(fits->value("status", std::string()), "done") << fits->dump();
+  EXPECT_EQ(server.stop(SIGTERM), 0);
+  EXPECT_EQ(integrity_check(db), "ok");
+  std::printf(
+      "disk full: the run that filled the disk (%d trials stored, %ju KiB free) deleted on "
+      "the full disk in %.0f ms: 204, %ju KiB free after (database %ju KiB); /healthz %.1f ms, "
+      "plan %.1f ms; a new run done\n",
+      stored, free_full / kKiB, delete_ms, free_after / kKiB, ec ? 0 : db_after / kKiB,
+      health_ms, plan_ms);
 }
 
 }  // namespace

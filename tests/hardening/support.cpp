@@ -100,13 +100,21 @@ std::optional<Reply> post(const ServerProcess& s, const std::string& path, const
 }
 
 std::optional<Repetitions> repetitions(const ServerProcess& s, const std::string& run_id) {
-  const auto r = get(s, "/v1/runs/" + run_id + "/trajectories");
-  if (!r || r->status != 200 || !r->body.contains("trajectories")) return std::nullopt;
+  // Every page: the server answers a page at a time and names the next.
   Repetitions out;
-  for (const json& e : r->body["trajectories"]) {
-    const std::string key =
-        e.value("agent", std::string("?")) + "/" + std::to_string(e.value("rep", -1));
-    out[key] = e.dump();
+  long long offset = 0;
+  for (int pages = 0; pages < 100000; ++pages) {
+    const auto r = get(s, "/v1/runs/" + run_id +
+                              "/trajectories?limit=200&offset=" + std::to_string(offset));
+    if (!r || r->status != 200 || !r->body.contains("trajectories")) return std::nullopt;
+    for (const json& e : r->body["trajectories"]) {
+      const std::string key =
+          e.value("agent", std::string("?")) + "/" + std::to_string(e.value("rep", -1));
+      out[key] = e.dump();
+    }
+    const json next = r->body.value("next_offset", json(nullptr));
+    if (!next.is_number_integer() || next.get<long long>() <= offset) break;
+    offset = next.get<long long>();
   }
   return out;
 }

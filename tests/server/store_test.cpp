@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 #include <thread>
@@ -238,4 +239,75 @@ TEST(Store, StoresArbitraryTextExactly) {
   store.create_run(run);
   EXPECT_EQ(store.get_run("t")->name, run.name);
   EXPECT_EQ(store.count_runs(), 1);
+}
+
+namespace {
+
+// A raw statement on a read-write connection of its own.
+void raw_exec(const fs::path& db, const char* sql) {
+  sqlite3* h = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr),
+            SQLITE_OK);
+  char* err = nullptr;
+  EXPECT_EQ(sqlite3_exec(h, sql, nullptr, nullptr, &err), SQLITE_OK) << (err ? err : "");
+  sqlite3_free(err);
+  sqlite3_close(h);
+}
+
+std::uintmax_t db_bytes(const fs::path& db) {
+  std::error_code ec;
+  std::uintmax_t n = fs::file_size(db, ec);
+  fs::path wal = db;
+  wal += "-wal";
+  n += fs::exists(wal, ec) ? fs::file_size(wal, ec) : 0;
+  return n;
+}
+
+// Trials of about 40 KB each (overflow pages, as real trajectories are).
+void store_big_run(Store& store, const std::string& id, int trials) {
+  store.create_run(make_run(id, trials));
+  ASSERT_TRUE(store.mark_running(id));
+  for (int i = 0; i < trials; ++i) {
+    TrialRecord t = make_trial(0, i);
+    t.data = "[" + std::string(40000, '1') + "]";
+    ASSERT_TRUE(store.record_trial(id, t));
+  }
+}
+
+}  // namespace
+
+TEST(Store, DeletingARunGivesItsSpaceBackToTheFileSystem) {
+  TempDir dir;
+  const fs::path db = dir.path() / "runs.db";
+  Store store(db);
+  EXPECT_EQ(raw_query(db, "PRAGMA auto_vacuum"), "2");  // incremental
+  store_big_run(store, "small", 2);
+  const std::uintmax_t with_small = db_bytes(db);
+  store_big_run(store, "big", 100);
+  const std::uintmax_t with_big = db_bytes(db);
+  EXPECT_GT(with_big, with_small + 3'000'000);
+  ASSERT_TRUE(store.delete_run("big"));
+  const std::uintmax_t after = db_bytes(db);
+  std::printf("[store] %ju bytes with a 4 MB run, %ju after deleting it (%ju before it)\n",
+              with_big, after, with_small);
+  EXPECT_LT(after, with_small + 200'000);
+  EXPECT_EQ(raw_query(db, "PRAGMA freelist_count"), "0");
+  EXPECT_EQ(store.count_trials("small"), 2);
+  EXPECT_EQ(store.integrity_check(), "ok");
+}
+
+TEST(Store, AnOlderFileWithoutAutoVacuumIsConvertedOnce) {
+  TempDir dir;
+  const fs::path db = dir.path() / "runs.db";
+  {
+    Store store(db);
+    store_big_run(store, "kept", 3);
+  }
+  // As a file made before the store set auto_vacuum: none.
+  raw_exec(db, "PRAGMA auto_vacuum = NONE; VACUUM;");
+  ASSERT_EQ(raw_query(db, "PRAGMA auto_vacuum"), "0");
+  Store store(db);
+  EXPECT_EQ(raw_query(db, "PRAGMA auto_vacuum"), "2");
+  EXPECT_EQ(store.count_trials("kept"), 3);
+  EXPECT_EQ(store.integrity_check(), "ok");
 }

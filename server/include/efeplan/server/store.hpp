@@ -113,6 +113,9 @@ struct TrialFilter {
   std::optional<int> rep;
   int limit = -1;  // -1: all
   int offset = 0;
+  // Stops once the trials read hold more than this many bytes of stored
+  // JSON (always at least one trial); 0: no bound.
+  std::size_t max_bytes = 0;
 };
 
 class Store {
@@ -147,7 +150,10 @@ class Store {
   // -> failed (or cancelled) with a reason; false when the run is gone.
   bool fail_run(const std::string& id, const std::string& status, const std::string& reason,
                 const std::string& message);
-  // Removes the run and its trials; false when there was none.
+  // Removes the run and its trials; false when there was none. Commits on a
+  // full disk too (secure_delete off, the reserve), and gives the freed
+  // pages back to the file system (auto_vacuum = INCREMENTAL), so deleting
+  // the run that filled the disk frees its space.
   bool delete_run(const std::string& id);
   // Start-up recovery: every run left running -> failed / "interrupted".
   // Returns how many.
@@ -163,6 +169,9 @@ class Store {
   [[nodiscard]] std::vector<TrialRecord> trials(const std::string& id,
                                                 const TrialFilter& filter) const;
   [[nodiscard]] int64_t count_trials(const std::string& id) const;
+  // Trials of the run that `filter`'s agent and rep select (its limit,
+  // offset and byte bound aside).
+  [[nodiscard]] int64_t count_trials(const std::string& id, const TrialFilter& filter) const;
 
   // --- health ---
   // true when a reader can run a query.
@@ -188,6 +197,11 @@ class Store {
 
   std::unique_ptr<Connection> open_connection(bool writer) const;
   void migrate();
+  // auto_vacuum = INCREMENTAL on a file made without it (one VACUUM).
+  void enable_incremental_vacuum();
+  // Copies the -wal into the file and empties it; best effort (a full disk,
+  // a reader in the way). The caller holds the write lock.
+  void checkpoint_truncate();
   Reader reader() const;
   // Runs `body` (which opens its own transaction) under the write lock with
   // the full-disk rules above.
