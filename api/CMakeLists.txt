@@ -1,7 +1,20 @@
 # The v1 wire layer: wire types, the JSON <-> core mapping, validation, the
 # error model and the OpenAPI document. Links the numerical core and
 # nlohmann-json; knows nothing of sockets, files or SQLite.
+# The OpenAPI document is data (api/openapi.json), embedded at build time.
+set(_efeplan_openapi_cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi_text.cpp)
+add_custom_command(
+  OUTPUT ${_efeplan_openapi_cpp}
+  COMMAND ${CMAKE_COMMAND} -DINPUT=${CMAKE_CURRENT_SOURCE_DIR}/openapi.json
+          -DOUTPUT=${_efeplan_openapi_cpp} -DNAMESPACE=efeplan::api::detail
+          -DSYMBOL=openapi_json_text -P ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  COMMENT "Embedding api/openapi.json"
+  VERBATIM)
+
 add_library(efeplan_api
+  ${_efeplan_openapi_cpp}
+  src/error_codes.cpp
   src/body.cpp
   src/field.cpp
   src/wire.cpp

@@ -10,6 +10,7 @@ add_library(efeplan_server_core STATIC
   src/queue.cpp
   src/metrics.cpp
   src/static_files.cpp
+  src/static_assets.cpp
   src/config.cpp
 )
 add_library(efeplan::server_core ALIAS efeplan_server_core)
@@ -17,7 +18,7 @@ target_include_directories(efeplan_server_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(efeplan_server_core
   PUBLIC SQLite::SQLite3 Threads::Threads
-  PRIVATE efeplan::warnings)
+  PRIVATE PkgConfig::ZLIB_PC PkgConfig::BROTLIENC efeplan::warnings)
 target_compile_features(efeplan_server_core PUBLIC cxx_std_20)
 # The default web root: the installed share dir if present, else the source
 # tree's web/ (see default_web_root() in config.hpp).

@@ -59,6 +59,7 @@ int serve(const Config& config, const sigset_t& signals) {
   RunService::Options run_options;
   run_options.limits = limits_from(config);
   run_options.run_threads = config.run_threads;
+  run_options.max_queued_cost = config.max_queued_cost;
   std::unique_ptr<RunService> runs;
   // Start-up recovery writes to the store; a failure there is reported and
   // ends the process with status 1, not with an uncaught exception.

@@ -35,8 +35,30 @@ json observation_json(const ObsVec& mean, const ObsMat& cov) {
   return j;
 }
 
+// What a client asked to be left out of an /v1/efe or /v1/plan answer:
+// `"response": {"steps": false, "gradient": false}`. The per-step
+// breakdown (every step's predicted state, observation and covariances) is
+// most of a ~15 KB answer; the totals, controls and solver report are
+// always sent.
+struct ResponseParts {
+  bool steps = true;
+  bool gradient = true;
+};
+
+ResponseParts parse_response_parts(const Field& r) {
+  ResponseParts parts;
+  if (auto f = r.optional("response")) {
+    f->expect_object();
+    f->allow_only({"steps", "gradient"}, "the response options");
+    if (auto s = f->optional("steps")) parts.steps = s->boolean();
+    if (auto g = f->optional("gradient")) parts.gradient = g->boolean();
+  }
+  return parts;
+}
+
 // The /v1/efe response body for a breakdown and its gradient.
-json efe_response(const EfeBreakdown& bd, const Eigen::MatrixXd& gradient) {
+json efe_response(const EfeBreakdown& bd, const Eigen::MatrixXd& gradient,
+                  const ResponseParts& parts) {
   json out = json::object();
   json totals = json::object();
   totals["total"] = bd.total;
@@ -44,7 +66,8 @@ json efe_response(const EfeBreakdown& bd, const Eigen::MatrixXd& gradient) {
   totals["ambiguity"] = bd.ambiguity;
   totals["control"] = bd.control;
   out["efe"] = std::move(totals);
-  out["gradient"] = gradient;
+  if (parts.gradient) out["gradient"] = gradient;
+  if (!parts.steps) return out;
   json steps = json::array();
   for (const StepBreakdown& s : bd.steps) {
     json step = json::object();
@@ -194,8 +217,10 @@ json filter(const json& request, const Limits& limits) {
 
 json efe(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "goal", "objective", "controls"}, "an EFE request");
+  r.allow_only({"model", "belief", "goal", "objective", "controls", "response"},
+               "an EFE request");
   Problem p = parse_problem(r);
+  const ResponseParts parts = parse_response_parts(r);
   const int du = p.model.control_dim();
   const Field fc = r.required("controls");
   if (fc.value().is_array() && fc.value().size() > static_cast<std::size_t>(limits.max_horizon)) {
@@ -222,7 +247,7 @@ json efe(const json& request, const Limits& limits) {
   if (const Status st = ev.evaluate(u.data(), grad.data(), total); !st.ok()) {
     detail::core_failure(st, "/controls", "the expected free energy is not defined");
   }
-  json out = efe_response(bd, unflatten(grad, horizon, du));
+  json out = efe_response(bd, unflatten(grad, horizon, du), parts);
   if (detail::has_non_finite(out)) {
     detail::reject(codes::kNumericalFailure,
                    "the expected free energy of these controls is beyond the range of a double",
@@ -234,9 +259,10 @@ json efe(const json& request, const Limits& limits) {
 json plan(const json& request, const Limits& limits) {
   const Field r(request, "");
   r.allow_only({"model", "belief", "goal", "objective", "horizon", "control_bounds", "solver",
-                "initial_controls"},
+                "initial_controls", "response"},
                "a plan request");
   Problem p = parse_problem(r);
+  const ResponseParts parts = parse_response_parts(r);
   const PlanOptions options = detail::parse_plan_options(r, p.model, limits);
   PlanResult res;
   const Status st = efeplan::plan(p.model, p.belief, p.goal.goal, p.objective, options, res);
@@ -252,7 +278,7 @@ json plan(const json& request, const Limits& limits) {
                        solver_status_name(res.solver_status) + "): " + st.message,
                    "/belief");
   }
-  json out = efe_response(res.efe, res.gradient);
+  json out = efe_response(res.efe, res.gradient, parts);
   out["controls"] = res.controls;
   json solver = json::object();
   solver["algorithm"] = detail::algorithm_wire_name(options.solver.algorithm);

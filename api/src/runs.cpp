@@ -8,7 +8,10 @@
 // parsed by the same readers as every other request. The config stored is the
 // canonical form of what was parsed, so parse_run(config) gives the same
 // config again, and its hash identifies the request's numbers.
+#include <algorithm>
 #include <cmath>
+#include <initializer_list>
+#include <limits>
 #include <set>
 #include <string>
 #include <vector>
@@ -190,6 +193,53 @@ void nullify_non_finite(json& root) {
 
 }  // namespace
 
+namespace {
+
+unsigned long long saturating_product(std::initializer_list<unsigned long long> factors) {
+  unsigned long long out = 1;
+  for (const unsigned long long f : factors) {
+    if (f != 0 && out > std::numeric_limits<unsigned long long>::max() / f) {
+      return std::numeric_limits<unsigned long long>::max();
+    }
+    out *= f;
+  }
+  return out;
+}
+
+unsigned long long saturating_sum(unsigned long long a, unsigned long long b) {
+  return a > std::numeric_limits<unsigned long long>::max() - b
+             ? std::numeric_limits<unsigned long long>::max()
+             : a + b;
+}
+
+std::string cost_text(unsigned long long v) {
+  if (v == std::numeric_limits<unsigned long long>::max()) return "more than 1.8e19";
+  return std::to_string(v);
+}
+
+}  // namespace
+
+RunCost run_cost(const RunSpec& spec) {
+  const Scenario& sc = spec.scenario;
+  const auto n = [](long long v) { return static_cast<unsigned long long>(std::max(0LL, v)); };
+  const unsigned long long trials = saturating_product({n(static_cast<long long>(spec.agents.size())),
+                                                        n(spec.repetitions)});
+  RunCost c;
+  c.evaluations = saturating_product(
+      {trials, n(sc.steps), n(sc.plan.horizon), n(sc.plan.solver.max_evaluations)});
+  const unsigned long long dx = n(sc.model.state_dim());
+  const unsigned long long du = n(sc.model.control_dim());
+  const unsigned long long dy = n(sc.model.obs_dim());
+  const unsigned long long per_time = saturating_sum(dx + dx, dx * dx);  // true, mean, cov
+  const unsigned long long per_step =
+      saturating_sum(dy + du + 3, saturating_product({n(sc.plan.horizon), du}));
+  const unsigned long long per_trial =
+      saturating_sum(saturating_product({n(sc.steps) + 1, per_time}),
+                     saturating_product({n(sc.steps), per_step}));
+  c.values = saturating_product({trials, per_trial});
+  return c;
+}
+
 RunSpec parse_run(const json& request, const Limits& limits) {
   const Field r(request, "");
   r.allow_only({"name", "preset", "scenario", "agents", "repetitions", "seed", "lost_threshold"},
@@ -292,6 +342,30 @@ RunSpec parse_run(const json& request, const Limits& limits) {
   if (auto s = r.optional("seed")) spec.seed = s->unsigned64();
   spec.name = preset.empty() ? "run" : preset;
   if (auto n = r.optional("name")) spec.name = n->string(200);
+
+  const RunCost cost = run_cost(spec);
+  const std::string shape =
+      std::to_string(spec.agents.size()) + " agents x " + std::to_string(spec.repetitions) +
+      " repetitions x " + std::to_string(spec.scenario.steps) + " steps";
+  if (limits.max_run_cost > 0 && cost.evaluations > limits.max_run_cost) {
+    detail::reject(codes::kLimitExceeded,
+                   "the run may cost " + cost_text(cost.evaluations) + " step evaluations (" +
+                       shape + " x horizon " + std::to_string(spec.scenario.plan.horizon) +
+                       " x max_evaluations " +
+                       std::to_string(spec.scenario.plan.solver.max_evaluations) +
+                       "), over this server's run cost quota of " +
+                       std::to_string(limits.max_run_cost) +
+                       " (--max-run-cost); ask for fewer repetitions, steps or evaluations",
+                   "");
+  }
+  if (limits.max_run_values > 0 && cost.values > limits.max_run_values) {
+    detail::reject(codes::kLimitExceeded,
+                   "the run's trajectories would store " + cost_text(cost.values) + " numbers (" +
+                       shape + "), over this server's quota of " +
+                       std::to_string(limits.max_run_values) +
+                       " (--max-run-values); ask for fewer repetitions or steps",
+                   "");
+  }
 
   json config = json::object();
   config["name"] = spec.name;
@@ -405,17 +479,23 @@ json run_list_to_json(const std::vector<RunRecord>& runs, int limit, int offset,
   return j;
 }
 
-json trajectory_entry(const std::string& agent, int rep, const json& trial) {
-  json j = trial.is_object() ? trial : json::object();
+json trajectory_entry(const std::string& agent, int rep, json trial) {
+  json j = trial.is_object() ? std::move(trial) : json::object();
   j["agent"] = agent;
   j["rep"] = rep;
   return j;
 }
 
-json trajectories_to_json(const std::string& run_id, const std::vector<json>& entries) {
+json trajectories_to_json(const std::string& run_id, std::vector<json> entries, int limit,
+                          int offset, long long total) {
+  const long long next = static_cast<long long>(offset) + static_cast<long long>(entries.size());
   json j = json::object();
   j["id"] = run_id;
-  j["trajectories"] = entries;
+  j["trajectories"] = json(std::move(entries));
+  j["limit"] = limit;
+  j["offset"] = offset;
+  j["total"] = total;
+  j["next_offset"] = next < total && !j["trajectories"].empty() ? json(next) : json(nullptr);
   return j;
 }
 

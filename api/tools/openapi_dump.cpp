@@ -90,7 +90,8 @@ json samples(const efeplan::api::Limits& limits) {
     }
   }
   out.push_back(
-      sample("get", "/v1/runs/{id}/trajectories", 200, trajectories_to_json("1", entries)));
+      sample("get", "/v1/runs/{id}/trajectories", 200, trajectories_to_json("1", entries, kTrajectoryPageDefault, 0,
+                                                     static_cast<long long>(entries.size()))));
   out.push_back(sample("get", "/v1/version", 200, version_info()));
   return out;
 }

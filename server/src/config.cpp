@@ -104,6 +104,26 @@ const std::vector<Option>& options() {
        [](Config& c, const std::string&, long long v) {
          c.max_body = static_cast<std::size_t>(v);
        }},
+      {"max-run-cost", "EFEPLAN_MAX_RUN_COST", Kind::kSize, 0, 1LL << 62,
+       "a run's cost quota in planner step evaluations: agents x repetitions x steps x "
+       "horizon x solver max_evaluations; beyond, POST /v1/runs answers 422; 0: none "
+       "(default 2000000000)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_run_cost = static_cast<unsigned long long>(v);
+       }},
+      {"max-run-values", "EFEPLAN_MAX_RUN_VALUES", Kind::kSize, 0, 1LL << 62,
+       "numbers a run's trajectories may store (about 20 bytes each in the database); "
+       "beyond, POST /v1/runs answers 422; 0: none (default 50000000)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_run_values = static_cast<unsigned long long>(v);
+       }},
+      {"max-queued-cost", "EFEPLAN_MAX_QUEUED_COST", Kind::kSize, 0, 1LL << 62,
+       "summed cost (as --max-run-cost) of the runs queued or executing; a run past it is "
+       "refused with 503 and Retry-After (one run alone always fits); 0: none "
+       "(default 8000000000)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_queued_cost = static_cast<unsigned long long>(v);
+       }},
       {"keep-alive-max", "EFEPLAN_KEEP_ALIVE_MAX", Kind::kInt, 1, 1000000,
        "requests served on one connection before it is closed (default 100)",
        [](Config& c, const std::string&, long long v) { c.keep_alive_max = static_cast<int>(v); }},
@@ -261,6 +281,9 @@ std::string describe(const Config& c) {
       << "  max-grid        " << c.max_grid << "\n"
       << "  max-steps       " << c.max_steps << "\n"
       << "  max-body        " << c.max_body << "\n"
+      << "  max-run-cost    " << c.max_run_cost << "\n"
+      << "  max-run-values  " << c.max_run_values << "\n"
+      << "  max-queued-cost " << c.max_queued_cost << "\n"
       << "  keep-alive-max  " << c.keep_alive_max << "\n"
       << "  shutdown-timeout-ms " << c.shutdown_timeout_ms << "\n"
       << "  access-log      " << (c.access_log ? "on" : "off") << "\n";

@@ -18,6 +18,7 @@
 #include <unordered_map>
 
 #include "efeplan/server/http.hpp"
+#include "efeplan/server/route_table.hpp"
 
 namespace efeplan::server {
 
@@ -125,9 +126,9 @@ std::string front_door_error_body(std::string_view code, std::string_view messag
 }
 
 bool is_compute_request(std::string_view method, std::string_view path) {
-  if (method != "POST") return false;
-  return path == "/v1/filter" || path == "/v1/efe" || path == "/v1/plan" ||
-         path == "/v1/landscape" || path == "/v1/runs";
+  // The route table (route_table.hpp) says which routes are compute.
+  const Route* route = find_route(method, path);
+  return route != nullptr && route->compute;
 }
 
 // ---------------------------------------------------------------- streams

@@ -27,50 +27,91 @@ api::Limits limits_from(const Config& c) {
   l.max_grid = c.max_grid;
   l.max_steps = c.max_steps;
   l.max_body = c.max_body;
+  l.max_run_cost = c.max_run_cost;
+  l.max_run_values = c.max_run_values;
   return l;
 }
 
 namespace {
-
-// Every route with the methods it answers; used for 405 and its Allow header.
-struct KnownRoute {
-  std::regex pattern;
-  const char* allow;
-};
-
-const std::vector<KnownRoute>& known_routes() {
-  static const std::vector<KnownRoute> routes = [] {
-    std::vector<KnownRoute> r;
-    const auto add = [&r](const char* re, const char* allow) {
-      r.push_back({std::regex(re), allow});
-    };
-    add("/healthz", "GET, HEAD");
-    add("/metrics", "GET, HEAD");
-    add("/v1/version", "GET, HEAD");
-    add("/v1/openapi\\.json", "GET, HEAD");
-    add("/v1/filter", "POST");
-    add("/v1/efe", "POST");
-    add("/v1/plan", "POST");
-    add("/v1/landscape", "POST");
-    add("/v1/runs", "GET, HEAD, POST");
-    add("/v1/runs/[^/]+", "GET, HEAD, DELETE");
-    add("/v1/runs/[^/]+/trajectories", "GET, HEAD");
-    return r;
-  }();
-  return routes;
-}
 
 bool is_v1(const std::string& path) { return path == "/v1" || path.rfind("/v1/", 0) == 0; }
 
 // The dashboard's files: every GET path outside /v1 and the service routes.
 const char* const kStaticPattern = R"(/(?!v1(?:/|$)).*)";
 
-const char* allowed_methods(const std::string& path) {
-  for (const KnownRoute& r : known_routes()) {
-    if (std::regex_match(path, r.pattern)) return r.allow;
+// The Allow header for a path: the table's methods, or GET and HEAD for a
+// static path; nullptr for an unknown /v1/ path.
+std::string allowed_for(const std::string& path) {
+  std::string allow = allowed_methods(path);
+  if (allow.empty() && !is_v1(path)) allow = "GET, HEAD";  // a static path
+  return allow;
+}
+
+// The route pattern as cpp-httplib's regex: "{name}" -> "([^/]+)", the
+// rest literal.
+std::string pattern_regex(std::string_view pattern) {
+  std::string out;
+  for (std::size_t i = 0; i < pattern.size(); ++i) {
+    const char c = pattern[i];
+    if (c == '{') {
+      const std::size_t close = pattern.find('}', i);
+      out += "([^/]+)";
+      i = close;
+    } else if (std::string_view(".[]()*+?^$|\\").find(c) != std::string_view::npos) {
+      out += '\\';
+      out += c;
+    } else {
+      out += c;
+    }
   }
-  if (!is_v1(path)) return "GET, HEAD";  // a static path
-  return nullptr;
+  return out;
+}
+
+// The request's Accept-Encoding as the client sent it. The pre-routing
+// handler takes it off the request so that cpp-httplib never compresses a
+// response itself (0.11 compresses every text and JSON body with Brotli at
+// its highest quality, per request); the routes compress, once or cheaply.
+std::string& accepted_encoding() {
+  thread_local std::string value;
+  return value;
+}
+
+// API answers are compressed when larger than a few packets, with a fast
+// setting: see server/README.md ("Compression") for the measurements.
+constexpr std::size_t kCompressFrom = 4096;
+constexpr int kApiGzipLevel = 1;
+
+void compress_answer(httplib::Response& res) {
+  // Static files carry their own (precompressed) representations.
+  if (res.body.size() < kCompressFrom || res.has_header("Content-Encoding") ||
+      res.has_header("ETag")) {
+    return;
+  }
+  const std::string type = res.get_header_value("Content-Type");
+  if (type.rfind("application/json", 0) != 0 && type.rfind("text/", 0) != 0) return;
+  res.set_header("Vary", "Accept-Encoding");
+  if (!accepts_encoding(accepted_encoding(), "gzip")) return;
+  auto packed = gzip_compress(res.body, kApiGzipLevel);
+  if (!packed || packed->size() >= res.body.size()) return;
+  res.body = std::move(*packed);
+  res.set_header("Content-Encoding", "gzip");
+}
+
+// Whether an If-None-Match value names `etag` (or is "*"); weak
+// comparison, as RFC 9110 asks for GET.
+bool etag_matches(std::string_view header, std::string_view etag) {
+  std::size_t pos = 0;
+  while (pos < header.size()) {
+    const std::size_t comma = std::min(header.find(',', pos), header.size());
+    std::string_view item = header.substr(pos, comma - pos);
+    pos = comma + 1;
+    while (!item.empty() && item.front() == ' ') item.remove_prefix(1);
+    while (!item.empty() && item.back() == ' ') item.remove_suffix(1);
+    if (item == "*") return true;
+    if (item.rfind("W/", 0) == 0) item.remove_prefix(2);
+    if (item == etag) return true;
+  }
+  return false;
 }
 
 // ?name=N as an integer in [lo, hi], or `fallback` when absent.
@@ -129,16 +170,10 @@ Routes::Routes(const Config& config, Store& store, JobQueue& queue, RunService& 
       queue_(queue),
       runs_(runs),
       metrics_(metrics),
-      static_files_(config.web_root),
+      static_assets_(config.web_root),
       openapi_text_(api::dump(api::openapi_document(limits_))),
-      started_(std::chrono::steady_clock::now()) {}
-
-void Routes::begin(const char* route, const Request& req) const {
-  current_request().route = route;
-  if (is_v1(req.path) && !authorized(req, config_.api_key)) {
-    throw ApiError(401, "unauthorized",
-                   "this server needs 'Authorization: Bearer <key>' on /v1/ requests");
-  }
+      started_(std::chrono::steady_clock::now()) {
+  for (const std::string& problem : static_assets_.problems()) log_error("web root: " + problem);
 }
 
 std::string Routes::read_body(const Request& req, const httplib::ContentReader& reader) const {
@@ -178,6 +213,16 @@ bool Routes::on_request_start(const Request& req, Response& res) const {
   ctx.id = make_request_id(req.get_header_value("X-Request-Id"));
   ctx.route = "unmatched";
   res.set_header("X-Request-Id", ctx.id);
+  // The request object is cpp-httplib's own (not const where it lives);
+  // see accepted_encoding().
+  auto& headers = const_cast<httplib::Headers&>(req.headers);
+  accepted_encoding().clear();
+  for (auto it = headers.find("Accept-Encoding"); it != headers.end() &&
+                                                   it->first == "Accept-Encoding";
+       it = headers.erase(it)) {
+    if (!accepted_encoding().empty()) accepted_encoding() += ", ";
+    accepted_encoding() += it->second.substr(0, 256);
+  }
   // cpp-httplib percent-decodes header values, so "%0d%0a" arrives as CR LF:
   // no value with a control byte is let through to a handler.
   for (const auto& [name, value] : req.headers) {
@@ -249,7 +294,10 @@ void Routes::fill_error(const Request& req, Response& res) const {
   if (ctx.active && !ctx.id.empty() && !res.has_header("X-Request-Id")) {
     res.set_header("X-Request-Id", ctx.id);
   }
-  ApiError err(res.status, "http_error", "the request failed");
+  // Every code here is in the error table (api::error_codes()).
+  ApiError err = res.status >= 500
+                     ? ApiError(500, "internal_error", "internal server error")
+                     : ApiError(400, "bad_request", "the HTTP request is malformed");
   switch (res.status) {
     case 404:
       err = unrouted(req, res);
@@ -262,8 +310,9 @@ void Routes::fill_error(const Request& req, Response& res) const {
     case 414:
       err = ApiError(414, "uri_too_long", "the request URI is too long");
       break;
-    case 400:
-      err = ApiError(400, "bad_request", "the HTTP request is malformed");
+    case 416:
+      err = ApiError(416, "range_not_satisfiable",
+                     "the Range header does not fit the file (or cannot be read)");
       break;
     default:
       break;
@@ -285,7 +334,7 @@ ApiError Routes::unrouted(const Request& req, Response& res) const {
     res.status = 404;
     return {404, "not_found", "no such file"};
   }
-  if (const char* allow = allowed_methods(req.path)) {
+  if (const std::string allow = allowed_for(req.path); !allow.empty()) {
     res.status = 405;
     res.set_header("Allow", allow);
     return {405, "method_not_allowed",
@@ -297,22 +346,48 @@ ApiError Routes::unrouted(const Request& req, Response& res) const {
 
 void Routes::serve_static(const Request& req, Response& res) const {
   current_request().route = "static";
-  auto file = static_files_.resolve(req.path);
-  if (!file) {
+  const auto asset = static_assets_.find(req.path);
+  if (!asset) {
     send_json(res, 404, ApiError(404, "not_found", "no such file").to_json());
     return;
   }
-  std::error_code ec;
-  const auto size = std::filesystem::file_size(*file, ec);
-  std::ifstream in(*file, std::ios::binary);
-  if (ec || !in) throw std::runtime_error("cannot read " + file->string());
-  std::string data(static_cast<std::size_t>(size), '\0');
-  in.read(data.data(), static_cast<std::streamsize>(size));
-  data.resize(static_cast<std::size_t>(in.gcount()));
-  res.status = 200;
+  const StaticAssets::Body& body = StaticAssets::choose(*asset, accepted_encoding());
+  // A request naming the current version (index.html's links carry it) may
+  // keep the file for a year; anything else revalidates every time.
+  const bool versioned =
+      !asset->html && req.has_param("v") && req.get_param_value("v") == asset->version;
+  res.set_header("Cache-Control", versioned ? "public, max-age=31536000, immutable" : "no-cache");
+  res.set_header("ETag", body.etag);
+  res.set_header("Last-Modified", asset->last_modified);
+  res.set_header("Vary", "Accept-Encoding");
   res.set_header("X-Content-Type-Options", "nosniff");
-  res.set_header("Cache-Control", "no-cache");
-  res.set_content(data, std::string(StaticFiles::content_type(*file)));
+  // RFC 9110 13.2.2: If-None-Match first; If-Modified-Since only without it.
+  // Any representation of the current bytes is still good: a client that
+  // holds the gzip one when Brotli is ready keeps it (304 with its ETag).
+  bool not_modified = false;
+  if (req.has_header("If-None-Match")) {
+    const std::string given = req.get_header_value("If-None-Match");
+    for (const StaticAssets::Body* b :
+         {&asset->identity, asset->gzip ? &*asset->gzip : nullptr,
+          asset->brotli ? &*asset->brotli : nullptr}) {
+      if (b != nullptr && etag_matches(given, b->etag)) {
+        not_modified = true;
+        res.headers.erase("ETag");  // set_header adds; one ETag, the one that matched
+        res.set_header("ETag", b->etag);
+        break;
+      }
+    }
+  } else if (req.has_header("If-Modified-Since")) {
+    const auto since = parse_http_date(req.get_header_value("If-Modified-Since"));
+    not_modified = since && asset->mtime <= *since;
+  }
+  if (not_modified) {
+    res.status = 304;
+    return;
+  }
+  res.status = 200;
+  if (body.coding != nullptr) res.set_header("Content-Encoding", body.coding);
+  res.set_content(*body.bytes, asset->content_type);
 }
 
 void Routes::metrics_text(Response& res) const {
@@ -348,6 +423,210 @@ void Routes::metrics_text(Response& res) const {
   res.set_content(metrics_.render(gauges), "text/plain; version=0.0.4; charset=utf-8");
 }
 
+// ---------------------------------------------------------------- the table
+
+const std::vector<Route>& route_table() {
+  static const std::vector<Route> table = {
+      {"GET", "/healthz", false, Auth::kOpen, &Routes::health},
+      {"GET", "/metrics", false, Auth::kOpen, &Routes::metrics},
+      {"GET", "/v1/version", false, Auth::kKey, &Routes::version},
+      {"GET", "/v1/openapi.json", false, Auth::kKey, &Routes::openapi},
+      {"POST", "/v1/filter", true, Auth::kKey, &Routes::filter},
+      {"POST", "/v1/efe", true, Auth::kKey, &Routes::efe},
+      {"POST", "/v1/plan", true, Auth::kKey, &Routes::plan},
+      {"POST", "/v1/landscape", true, Auth::kKey, &Routes::landscape},
+      {"POST", "/v1/runs", true, Auth::kKey, &Routes::submit_run},
+      {"GET", "/v1/runs", false, Auth::kKey, &Routes::list_runs},
+      {"GET", "/v1/runs/{id}", false, Auth::kKey, &Routes::get_run},
+      {"DELETE", "/v1/runs/{id}", false, Auth::kKey, &Routes::delete_run},
+      {"GET", "/v1/runs/{id}/trajectories", false, Auth::kKey, &Routes::trajectories},
+      // The dashboard's page; its other files go through the static route
+      // registered after the table (the same handler).
+      {"GET", "/", false, Auth::kOpen, &Routes::dashboard},
+  };
+  return table;
+}
+
+bool route_matches(std::string_view pattern, std::string_view path,
+                   std::vector<std::string>* params) {
+  if (params != nullptr) params->clear();
+  std::size_t p = 0;
+  std::size_t q = 0;
+  while (p < pattern.size()) {
+    if (pattern[p] == '{') {
+      const std::size_t close = pattern.find('}', p);
+      const std::size_t end = std::min(path.find('/', q), path.size());
+      if (end == q) return false;  // an empty segment
+      if (params != nullptr) params->emplace_back(path.substr(q, end - q));
+      p = close + 1;
+      q = end;
+    } else {
+      if (q >= path.size() || path[q] != pattern[p]) return false;
+      ++p;
+      ++q;
+    }
+  }
+  return q == path.size();
+}
+
+const Route* find_route(std::string_view method, std::string_view path) {
+  const std::string_view m = method == "HEAD" ? std::string_view("GET") : method;
+  for (const Route& r : route_table()) {
+    if (m == r.method && route_matches(r.pattern, path)) return &r;
+  }
+  return nullptr;
+}
+
+std::string allowed_methods(std::string_view path) {
+  std::string allow;
+  for (const char* method : {"GET", "POST", "DELETE"}) {
+    for (const Route& r : route_table()) {
+      if (std::string_view(r.method) == method && route_matches(r.pattern, path)) {
+        if (!allow.empty()) allow += ", ";
+        allow += method;
+        if (std::string_view(method) == "GET") allow += ", HEAD";
+        break;
+      }
+    }
+  }
+  return allow;
+}
+
+// ---------------------------------------------------------------- handlers
+
+void Routes::dispatch(const Route& route, const Request& req, Response& res,
+                      const httplib::ContentReader* reader) const {
+  current_request().route = route.pattern;
+  // A body is read (bounded by --max-body) before anything is answered, so
+  // the connection's next request starts where this one ends.
+  const std::string body = reader != nullptr ? read_body(req, *reader) : std::string();
+  if (route.auth == Auth::kKey && !authorized(req, config_.api_key)) {
+    throw ApiError(401, "unauthorized",
+                   "this server needs 'Authorization: Bearer <key>' on /v1/ requests");
+  }
+  std::vector<std::string> params;
+  params.reserve(req.matches.size());
+  for (std::size_t i = 1; i < req.matches.size(); ++i) params.push_back(req.matches[i].str());
+  (this->*route.handler)(req, res, body, params);
+  compress_answer(res);
+}
+
+void Routes::compute(const char* route, json (*fn)(const json&, const api::Limits&),
+                     bool planner_time, const std::string& body, Response& res) const {
+  const auto t0 = std::chrono::steady_clock::now();
+  const json response = fn(api::parse_body(body, limits_), limits_);
+  std::string text = api::dump(response);
+  std::string timing = "app;dur=" + format_ms(ms_since(t0));
+  if (planner_time) {
+    const auto solver = response.find("solver");
+    if (solver != response.end() && solver->is_object()) {
+      const auto t = solver->find("time_ms");
+      if (t != solver->end() && t->is_number()) {
+        const double planner_ms = t->get<double>();
+        metrics_.observe_planner(route, planner_ms / 1000.0);
+        timing += ", planner;dur=" + format_ms(planner_ms);
+      }
+    }
+  }
+  res.status = 200;
+  res.set_header("Server-Timing", timing);
+  res.set_content(text, "application/json");
+}
+
+void Routes::filter(const Request&, Response& res, const std::string& body,
+                    const Params&) const {
+  compute("/v1/filter", &api::filter, false, body, res);
+}
+void Routes::efe(const Request&, Response& res, const std::string& body, const Params&) const {
+  compute("/v1/efe", &api::efe, false, body, res);
+}
+void Routes::plan(const Request&, Response& res, const std::string& body, const Params&) const {
+  compute("/v1/plan", &api::plan, true, body, res);
+}
+void Routes::landscape(const Request&, Response& res, const std::string& body,
+                       const Params&) const {
+  compute("/v1/landscape", &api::landscape, false, body, res);
+}
+
+void Routes::submit_run(const Request&, Response& res, const std::string& body,
+                        const Params&) const {
+  const json accepted = runs_.submit(api::parse_body(body, limits_));
+  res.set_header("Location", "/v1/runs/" + accepted.at("id").get<std::string>());
+  send_json(res, 202, accepted);
+}
+
+void Routes::list_runs(const Request& req, Response& res, const std::string&,
+                       const Params&) const {
+  // Paging as the OpenAPI document states it: limit 1..100, default 20.
+  const int limit = int_param(req, "limit", 20, 1, 100);
+  const int offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
+  send_json(res, 200, runs_.list(limit, offset));
+}
+
+void Routes::get_run(const Request&, Response& res, const std::string&,
+                     const Params& params) const {
+  send_json(res, 200, runs_.get(params.at(0)));
+}
+
+void Routes::delete_run(const Request&, Response& res, const std::string&,
+                        const Params& params) const {
+  runs_.remove(params.at(0));
+  res.status = 204;  // removed; no body (the OpenAPI document's deleteRun)
+}
+
+void Routes::trajectories(const Request& req, Response& res, const std::string&,
+                          const Params& params) const {
+  TrialFilter filter;
+  if (req.has_param("agent")) {
+    const std::string agent = req.get_param_value("agent");
+    if (agent.empty() || agent.size() > 128) {
+      throw ApiError(422, "invalid_value", "query parameter 'agent' must name an agent");
+    }
+    filter.agent_name = agent;
+  }
+  if (req.has_param("rep")) {
+    filter.rep = int_param(req, "rep", 0, 0, std::numeric_limits<int>::max());
+  }
+  // Paged (api.hpp): a default and a largest page, and a byte bound.
+  filter.limit = int_param(req, "limit", api::kTrajectoryPageDefault, 1, api::kTrajectoryPageMax);
+  filter.offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
+  filter.max_bytes = api::kTrajectoryPageBytes;
+  send_json(res, 200, runs_.trajectories(params.at(0), filter));
+}
+
+void Routes::version(const Request&, Response& res, const std::string&, const Params&) const {
+  json v = api::version_info();
+  // The versions this process runs against (the api layer reports those
+  // found at build time).
+  if (auto libs = v.find("libraries"); libs != v.end() && libs->is_object()) {
+    (*libs)["sqlite"] = sqlite3_libversion();
+    (*libs)["cpp_httplib"] = CPPHTTPLIB_VERSION;
+  }
+  v["store_schema_version"] = kSchemaVersion;
+  send_json(res, 200, v);
+}
+
+void Routes::openapi(const Request&, Response& res, const std::string&, const Params&) const {
+  res.status = 200;
+  res.set_content(openapi_text_, "application/json");
+}
+
+void Routes::health(const Request&, Response& res, const std::string&, const Params&) const {
+  if (!store_.ping()) throw ApiError(503, "unavailable", "the database does not answer");
+  json ok = json::object();
+  ok["status"] = "ok";
+  send_json(res, 200, ok);
+}
+
+void Routes::metrics(const Request&, Response& res, const std::string&, const Params&) const {
+  metrics_text(res);
+}
+
+void Routes::dashboard(const Request& req, Response& res, const std::string&,
+                       const Params&) const {
+  serve_static(req, res);
+}
+
 void Routes::install(httplib::Server& svr) {
   // Threads, connections and admission are the front door's (HttpServer).
   svr.set_payload_max_length(config_.max_body);
@@ -370,84 +649,25 @@ void Routes::install(httplib::Server& svr) {
         return httplib::Server::HandlerResponse::Handled;
       }));
 
-  // POST /v1/{filter,efe,plan,landscape}: body -> api -> JSON.
-  const auto compute = [this](const char* route, json (*fn)(const json&, const api::Limits&),
-                              bool planner_time) {
-    return [this, route, fn, planner_time](const Request& req, Response& res,
-                                           const httplib::ContentReader& reader) {
-      current_request().route = route;
-      const std::string body = read_body(req, reader);
-      begin(route, req);
-      const auto t0 = std::chrono::steady_clock::now();
-      const json response = fn(api::parse_body(body, limits_), limits_);
-      std::string text = api::dump(response);
-      std::string timing = "app;dur=" + format_ms(ms_since(t0));
-      if (planner_time) {
-        const auto solver = response.find("solver");
-        if (solver != response.end() && solver->is_object()) {
-          const auto t = solver->find("time_ms");
-          if (t != solver->end() && t->is_number()) {
-            const double planner_ms = t->get<double>();
-            metrics_.observe_planner(route, planner_ms / 1000.0);
-            timing += ", planner;dur=" + format_ms(planner_ms);
-          }
-        }
+  for (const Route& route : route_table()) {
+    const std::string re = pattern_regex(route.pattern);
+    const std::string_view method = route.method;
+    if (method == "GET") {
+      svr.Get(re, [this, &route](const Request& req, Response& res) {
+        dispatch(route, req, res, nullptr);
+      });
+    } else {
+      auto with_body = [this, &route](const Request& req, Response& res,
+                                      const httplib::ContentReader& reader) {
+        dispatch(route, req, res, &reader);
+      };
+      if (method == "POST") {
+        svr.Post(re, with_body);
+      } else {
+        svr.Delete(re, with_body);
       }
-      res.status = 200;
-      res.set_header("Server-Timing", timing);
-      res.set_content(text, "application/json");
-    };
-  };
-  svr.Post("/v1/filter", compute("/v1/filter", &api::filter, false));
-  svr.Post("/v1/efe", compute("/v1/efe", &api::efe, false));
-  svr.Post("/v1/plan", compute("/v1/plan", &api::plan, true));
-  svr.Post("/v1/landscape", compute("/v1/landscape", &api::landscape, false));
-
-  svr.Post("/v1/runs",
-           [this](const Request& req, Response& res, const httplib::ContentReader& reader) {
-             current_request().route = "/v1/runs";
-             const std::string body = read_body(req, reader);
-             begin("/v1/runs", req);
-             const json accepted = runs_.submit(api::parse_body(body, limits_));
-             res.set_header("Location", "/v1/runs/" + accepted.at("id").get<std::string>());
-             send_json(res, 202, accepted);
-           });
-  svr.Get("/v1/runs", [this](const Request& req, Response& res) {
-    begin("/v1/runs", req);
-    // Paging as the OpenAPI document states it: limit 1..100, default 20.
-    const int limit = int_param(req, "limit", 20, 1, 100);
-    const int offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
-    send_json(res, 200, runs_.list(limit, offset));
-  });
-  svr.Get(R"(/v1/runs/([^/]+)/trajectories)", [this](const Request& req, Response& res) {
-    begin("/v1/runs/{id}/trajectories", req);
-    TrialFilter filter;
-    if (req.has_param("agent")) {
-      const std::string agent = req.get_param_value("agent");
-      if (agent.empty() || agent.size() > 128) {
-        throw ApiError(422, "invalid_value", "query parameter 'agent' must name an agent");
-      }
-      filter.agent_name = agent;
     }
-    if (req.has_param("rep")) {
-      filter.rep = int_param(req, "rep", 0, 0, std::numeric_limits<int>::max());
-    }
-    filter.limit = int_param(req, "limit", -1, 1, std::numeric_limits<int>::max());
-    filter.offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
-    send_json(res, 200, runs_.trajectories(req.matches[1].str(), filter));
-  });
-  svr.Get(R"(/v1/runs/([^/]+))", [this](const Request& req, Response& res) {
-    begin("/v1/runs/{id}", req);
-    send_json(res, 200, runs_.get(req.matches[1].str()));
-  });
-  svr.Delete(R"(/v1/runs/([^/]+))",
-             [this](const Request& req, Response& res, const httplib::ContentReader& reader) {
-               current_request().route = "/v1/runs/{id}";
-               (void)read_body(req, reader);  // a DELETE has no body; drain one if sent
-               begin("/v1/runs/{id}", req);
-               runs_.remove(req.matches[1].str());
-               res.status = 204;  // removed; no body (the OpenAPI document's deleteRun)
-             });
+  }
 
   // Any other DELETE, PUT or PATCH: answered here, because cpp-httplib 0.11
   // would otherwise wait for a body that a request without Content-Length
@@ -461,34 +681,6 @@ void Routes::install(httplib::Server& svr) {
   svr.Put(".*", unrouted_with_body);
   svr.Patch(".*", unrouted_with_body);
 
-  svr.Get("/v1/version", [this](const Request& req, Response& res) {
-    begin("/v1/version", req);
-    json v = api::version_info();
-    // The versions this process runs against (the api layer reports those
-    // found at build time).
-    if (auto libs = v.find("libraries"); libs != v.end() && libs->is_object()) {
-      (*libs)["sqlite"] = sqlite3_libversion();
-      (*libs)["cpp_httplib"] = CPPHTTPLIB_VERSION;
-    }
-    v["store_schema_version"] = kSchemaVersion;
-    send_json(res, 200, v);
-  });
-  svr.Get("/v1/openapi.json", [this](const Request& req, Response& res) {
-    begin("/v1/openapi.json", req);
-    res.status = 200;
-    res.set_content(openapi_text_, "application/json");
-  });
-  svr.Get("/healthz", [this](const Request& req, Response& res) {
-    begin("/healthz", req);
-    if (!store_.ping()) throw ApiError(503, "unavailable", "the database does not answer");
-    json ok = json::object();
-    ok["status"] = "ok";
-    send_json(res, 200, ok);
-  });
-  svr.Get("/metrics", [this](const Request& req, Response& res) {
-    begin("/metrics", req);
-    metrics_text(res);
-  });
   svr.Get(kStaticPattern, [this](const Request& req, Response& res) { serve_static(req, res); });
 }
 

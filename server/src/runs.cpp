@@ -1,6 +1,7 @@
 // Run submission, execution and reads (see runs.hpp).
 #include "efeplan/server/runs.hpp"
 
+#include <algorithm>
 #include <cstdio>
 #include <ctime>
 #include <exception>
@@ -76,6 +77,7 @@ std::string RunService::new_id() {
 
 api::json RunService::submit(const api::json& request) {
   auto spec = std::make_shared<const api::RunSpec>(api::parse_run(request, options_.limits));
+  std::shared_ptr<void> ticket = take_cost(api::run_cost(*spec).evaluations);
   auto slot = queue_.reserve();
   if (!slot) {
     throw SaturatedError(
@@ -91,7 +93,7 @@ api::json RunService::submit(const api::json& request) {
   row.config_hash = spec->config_hash;
   row.total = static_cast<int>(spec->agents.size()) * spec->repetitions;
   store_.create_run(row);
-  if (!enqueue(std::move(*slot), id, spec)) {
+  if (!enqueue(std::move(*slot), id, spec, std::move(ticket))) {
     store_.delete_run(id);
     throw SaturatedError(503, "shutting_down", "the server is stopping; retry later", 5);
   }
@@ -103,9 +105,40 @@ api::json RunService::submit(const api::json& request) {
 }
 
 bool RunService::enqueue(JobQueue::Reservation&& slot, const std::string& id,
-                         const std::shared_ptr<const api::RunSpec>& spec) {
+                         const std::shared_ptr<const api::RunSpec>& spec,
+                         std::shared_ptr<void> ticket) {
+  // The ticket lives as long as the job: its cost is given back once the
+  // run has executed, or when the job is dropped (deleted while queued,
+  // shutdown).
   return queue_.submit(std::move(slot), id,
-                       [this, id, spec](const CancelToken& token) { execute(id, *spec, token); });
+                       [this, id, spec, ticket = std::move(ticket)](const CancelToken& token) {
+                         execute(id, *spec, token);
+                       });
+}
+
+std::shared_ptr<void> RunService::take_cost(unsigned long long cost) {
+  std::lock_guard lock(*cost_mutex_);
+  const unsigned long long limit = options_.max_queued_cost;
+  if (limit > 0 && *queued_cost_ > 0 && (cost > limit || *queued_cost_ > limit - cost)) {
+    throw SaturatedError(
+        503, "queue_full",
+        "the runs queued or executing may cost " + std::to_string(*queued_cost_) +
+            " step evaluations; this one's " + std::to_string(cost) +
+            " would go past this server's queued cost quota of " + std::to_string(limit) +
+            " (--max-queued-cost); retry once they are done",
+        10);
+  }
+  *queued_cost_ += cost;
+  // Holds the counter and its mutex, so a ticket may outlive the service.
+  return {nullptr, [mutex = cost_mutex_, total = queued_cost_, cost](void*) {
+            std::lock_guard l(*mutex);
+            *total -= std::min(*total, cost);
+          }};
+}
+
+unsigned long long RunService::queued_cost() const {
+  std::lock_guard lock(*cost_mutex_);
+  return *queued_cost_;
 }
 
 int RunService::resume_queued() {
@@ -120,13 +153,20 @@ int RunService::resume_queued() {
       store_.fail_run(r.id, kFailed, "invalid_config", e.what());
       continue;
     }
+    std::shared_ptr<void> ticket;
+    try {
+      ticket = take_cost(api::run_cost(*spec).evaluations);
+    } catch (const SaturatedError& e) {
+      store_.fail_run(r.id, kFailed, "queue_full", e.what());
+      continue;
+    }
     auto slot = queue_.reserve();
     if (!slot) {
       store_.fail_run(r.id, kFailed, "queue_full",
                       "the run queue was full when the server restarted");
       continue;
     }
-    if (enqueue(std::move(*slot), r.id, spec)) ++resumed;
+    if (enqueue(std::move(*slot), r.id, spec, std::move(ticket))) ++resumed;
   }
   return resumed;
 }
@@ -236,10 +276,16 @@ api::json RunService::list(int limit, int offset) const {
 api::json RunService::trajectories(const std::string& id, const TrialFilter& filter) const {
   if (!store_.get_run(id)) throw not_found(id);
   std::vector<api::json> entries;
-  for (const TrialRecord& t : store_.trials(id, filter)) {
-    entries.push_back(api::trajectory_entry(t.agent_name, t.rep, api::json::parse(t.data)));
+  {
+    std::vector<TrialRecord> rows = store_.trials(id, filter);
+    entries.reserve(rows.size());
+    for (TrialRecord& t : rows) {
+      entries.push_back(api::trajectory_entry(t.agent_name, t.rep, api::json::parse(t.data)));
+      std::string().swap(t.data);  // the text goes as its parsed copy arrives
+    }
   }
-  return api::trajectories_to_json(id, entries);
+  return api::trajectories_to_json(id, std::move(entries), filter.limit, filter.offset,
+                                   store_.count_trials(id, filter));
 }
 
 std::string RunService::remove(const std::string& id) {

@@ -15,7 +15,10 @@ add_executable(efeplan-test-api
   runs_test.cpp
   openapi_test.cpp
   extremes_test.cpp
+  error_codes_test.cpp
 )
+# The error table's test reads the sources of api/ and server/.
+target_compile_definitions(efeplan-test-api PRIVATE EFEPLAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_include_directories(efeplan-test-api PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 target_link_libraries(efeplan-test-api PRIVATE efeplan::api GTest::gtest_main efeplan::warnings)
 gtest_discover_tests(efeplan-test-api

@@ -2,6 +2,7 @@
 // calls of the core on the same inputs (built independently from the core's
 // presets), closed forms where there are any, and byte-identical repeats.
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -442,3 +443,65 @@ TEST(Version, NamesTheBuildAndLibraries) {
 }
 
 }  // namespace
+
+namespace {
+
+// The answer with `"response": {...}` against the full one: the same totals
+// and controls, bit for bit, and only the parts that were asked for.
+void expect_compact_matches(json request, json (*endpoint)(const json&, const Limits&)) {
+  const json full = endpoint(request, Limits{});
+  ASSERT_TRUE(full.contains("steps"));
+  ASSERT_TRUE(full.contains("gradient"));
+  for (const bool steps : {false, true}) {
+    for (const bool gradient : {false, true}) {
+      request["response"] = json::object();
+      request["response"]["steps"] = steps;
+      request["response"]["gradient"] = gradient;
+      const json out = endpoint(request, Limits{});
+      EXPECT_EQ(out.contains("steps"), steps);
+      EXPECT_EQ(out.contains("gradient"), gradient);
+      EXPECT_EQ(out["efe"], full["efe"]);
+      for (const char* key : {"steps", "gradient", "controls"}) {
+        if (out.contains(key)) {
+          EXPECT_EQ(out[key], full[key]) << key;
+        }
+      }
+      if (full.contains("solver")) {
+        EXPECT_EQ(out["solver"]["evaluations"], full["solver"]["evaluations"]);
+        EXPECT_EQ(out["solver"]["status"], full["solver"]["status"]);
+      }
+      if (!steps && !gradient) {
+        const std::size_t small = api::dump(out).size();
+        const std::size_t large = api::dump(full).size();
+        std::printf("[compact] %zu bytes in place of %zu\n", small, large);
+        EXPECT_LT(small * 5, large);
+      }
+    }
+  }
+}
+
+}  // namespace
+
+TEST(Compact, EfeWithoutStepsAndGradientHasTheSameTotals) {
+  expect_compact_matches(efe_request(), &api::efe);
+}
+
+TEST(Compact, PlanWithoutStepsAndGradientHasTheSameControlsAndEfe) {
+  expect_compact_matches(plan_request(), &api::plan);
+}
+
+TEST(Compact, ResponseOptionsAreValidated) {
+  for (json (*endpoint)(const json&, const Limits&) : {&api::efe, &api::plan}) {
+    json r = endpoint == &api::efe ? efe_request() : plan_request();
+    r["response"] = json::parse(R"({"steps": "no"})");
+    expect_api_error([&] { (void)endpoint(r, Limits{}); }, 422, "wrong_type", "/response/steps");
+    r["response"] = json::parse(R"({"gradient": null})");
+    expect_api_error([&] { (void)endpoint(r, Limits{}); }, 422, "wrong_type",
+                     "/response/gradient");
+    r["response"] = json::parse(R"({"covariances": false})");
+    expect_api_error([&] { (void)endpoint(r, Limits{}); }, 422, "unknown_field",
+                     "/response/covariances");
+    r["response"] = json::array();
+    expect_api_error([&] { (void)endpoint(r, Limits{}); }, 422, "wrong_type", "/response");
+  }
+}

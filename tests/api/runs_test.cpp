@@ -263,7 +263,14 @@ TEST(Runs, ResourceHelpers) {
   EXPECT_FALSE(list["runs"][0].contains("config"));
   EXPECT_EQ(list["total"], 1);
   const json t = api::trajectories_to_json(
-      "7", {api::trajectory_entry("EFE1", 2, json::parse(R"({"controls": []})"))});
+      "7", {api::trajectory_entry("EFE1", 2, json::parse(R"({"controls": []})"))}, 1, 4, 6);
+  EXPECT_EQ(t["next_offset"], 5);
+  EXPECT_EQ(t["total"], 6);
+  EXPECT_EQ(t["limit"], 1);
+  EXPECT_EQ(t["offset"], 4);
+  EXPECT_TRUE(api::trajectories_to_json("7", {api::trajectory_entry("EFE1", 5, json::object())},
+                                        1, 5, 6)["next_offset"]
+                  .is_null());
   EXPECT_EQ(t["trajectories"][0]["agent"], "EFE1");
   EXPECT_EQ(t["trajectories"][0]["rep"], 2);
   EXPECT_TRUE(t["trajectories"][0].contains("controls"));

@@ -31,4 +31,14 @@ if(TARGET efeplan-server)
   # The front door (server/src/front_door.cpp) over raw sockets: body limits,
   # slow heads, admission control, connection limit, header tricks.
   efeplan_server_process_tests(efeplan_server_front_door_tests front_door_test.cpp)
+  # The HTTP layer: the dashboard's files, compact answers, run quotas.
+  efeplan_server_process_tests(efeplan_server_http_tests http_test.cpp)
+  target_link_libraries(efeplan_server_http_tests PRIVATE PkgConfig::ZLIB_PC PkgConfig::BROTLIDEC)
+  target_compile_definitions(efeplan_server_http_tests PRIVATE
+    EFEPLAN_WEB_ROOT="${PROJECT_SOURCE_DIR}/web")
+  # The route table (server/src/routes.cpp) against the OpenAPI document.
+  add_executable(efeplan_server_route_tests route_table_test.cpp)
+  target_link_libraries(efeplan_server_route_tests
+    PRIVATE efeplan::server GTest::gtest_main efeplan::warnings)
+  gtest_discover_tests(efeplan_server_route_tests PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
 endif()

@@ -199,6 +199,9 @@ class Access : public ::testing::Test {
     const fs::path base = dir_->path() / "x";
     web_ = new fs::path(base / "web");
     write_file(*web_ / "index.html", "<!doctype html><title>efeplan dashboard</title>");
+    // Every name in the root and sub/ is listed: the escapes below are
+    // refused even so.
+    write_file(*web_ / "static-files.txt", "*\nsub/*\nlink-dir/*\nlink-sibling/*\n");
     write_file(*web_ / "app.js", "console.log('efeplan');");
     write_file(*web_ / "sub" / "page.html", "<p>efeplan sub page</p>");
     write_file(*web_ / ".env", "EFEPLAN_SECRET=dot-file-secret-marker");

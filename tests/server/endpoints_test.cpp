@@ -18,6 +18,8 @@ class Endpoints : public ::testing::Test {
     dir_ = new TempDir();
     const fs::path web = dir_->path() / "webroot";
     write_file(web / "index.html", "<!doctype html><title>efeplan</title>");
+    // What the server may send: everything below, whatever it holds.
+    write_file(web / "static-files.txt", "*\njs/*\ncss/*\n");
     write_file(web / "js" / "app.js", "console.log('efeplan');");
     write_file(web / "js" / "app.mjs", "export const x = 1;");
     write_file(web / "js" / "app.js.map", "{}");

@@ -387,6 +387,7 @@ class HostileInput : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new TempDir();
     write_file(dir_->path() / "web" / "index.html", "<!doctype html><title>efeplan</title>");
+    write_file(dir_->path() / "web" / "static-files.txt", "index.html\n");
     // Room for the million-element body (about 2 MB) under --max-body.
     server_ = new ServerProcess(
         dir_->path(), {"--db", (dir_->path() / "runs.db").string(), "--web-root",

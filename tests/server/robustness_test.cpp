@@ -96,7 +96,7 @@ TEST(Robustness, KillNineDuringARunKeepsCompletedTrials) {
   EXPECT_EQ(run["progress"]["completed"], n);
   EXPECT_LT(n, run["progress"]["total"].get<int>());
   auto c = server.client();
-  auto t = c.Get(("/v1/runs/" + id + "/trajectories").c_str());
+  auto t = c.Get(("/v1/runs/" + id + "/trajectories?limit=200").c_str());
   ASSERT_TRUE(t);
   ASSERT_EQ(t->status, 200);
   const json traj = body_json(t);
@@ -146,6 +146,7 @@ TEST(Robustness, SigtermInterruptsRunningAndKeepsQueuedRuns) {
 TEST(Robustness, ApiKeyIsEnforcedOnV1Only) {
   TempDir dir;
   write_file(dir.path() / "web" / "index.html", "<html></html>");
+  write_file(dir.path() / "web" / "static-files.txt", "index.html\n");
   const std::string key = "s3cr3t-key-for-test";
   // Given through the environment, as a deployment would.
   ServerProcess server(

@@ -157,8 +157,32 @@ TEST_F(Runs, LifecycleNumbersTrajectoriesAndRestart) {
   }
 
   // Trajectories, all and filtered.
-  const json all = get_json(*server_, "/v1/runs/" + id + "/trajectories");
+  const json all = get_json(*server_, "/v1/runs/" + id + "/trajectories?limit=200");
   ASSERT_EQ(all["trajectories"].size(), 80U);
+  EXPECT_TRUE(all["next_offset"].is_null());
+  EXPECT_EQ(all["total"], 80);
+  // Without a limit: the default page, and next_offset walks the rest.
+  {
+    json page = get_json(*server_, "/v1/runs/" + id + "/trajectories");
+    EXPECT_EQ(page["trajectories"].size(), static_cast<std::size_t>(api::kTrajectoryPageDefault));
+    EXPECT_EQ(page["limit"], api::kTrajectoryPageDefault);
+    EXPECT_EQ(page["offset"], 0);
+    EXPECT_EQ(page["total"], 80);
+    json walked = json::array();
+    for (int pages = 0; pages < 10; ++pages) {
+      for (const json& t : page["trajectories"]) walked.push_back(t);
+      if (page["next_offset"].is_null()) break;
+      page = get_json(*server_, "/v1/runs/" + id + "/trajectories?offset=" +
+                                    std::to_string(page["next_offset"].get<int>()));
+    }
+    EXPECT_EQ(walked, all["trajectories"]);
+    auto c = server_->client();
+    auto too_many = c.Get(("/v1/runs/" + id + "/trajectories?limit=" +
+                           std::to_string(api::kTrajectoryPageMax + 1))
+                              .c_str());
+    ASSERT_TRUE(too_many);
+    EXPECT_EQ(too_many->status, 422);
+  }
   for (const json& t : all["trajectories"]) {
     EXPECT_EQ(t["true_states"].size(), 31U);
     EXPECT_EQ(t["observations"].size(), 30U);
@@ -175,7 +199,8 @@ TEST_F(Runs, LifecycleNumbersTrajectoriesAndRestart) {
   entry.erase("rep");
   EXPECT_EQ(without_timing(entry), without_timing(api::trial_to_json(direct.trials[1][3])));
   EXPECT_EQ(
-      get_json(*server_, "/v1/runs/" + id + "/trajectories?agent=EFE1")["trajectories"].size(),
+      get_json(*server_, "/v1/runs/" + id + "/trajectories?agent=EFE1&limit=100")["trajectories"]
+          .size(),
       40U);
   EXPECT_EQ(get_json(*server_, "/v1/runs/" + id +
                                    "/trajectories?agent=EFE1&limit=5&offset=38")["trajectories"]
@@ -212,7 +237,8 @@ TEST_F(Runs, LifecycleNumbersTrajectoriesAndRestart) {
   const json after = get_run(*server_, id);
   EXPECT_EQ(after["status"], "done");
   EXPECT_EQ(api::dump(after["summary"]), summary_before);
-  EXPECT_EQ(api::dump(get_json(*server_, "/v1/runs/" + id + "/trajectories")), trajectories_before);
+  EXPECT_EQ(api::dump(get_json(*server_, "/v1/runs/" + id + "/trajectories?limit=200")),
+            trajectories_before);
 }
 
 TEST_F(Runs, InvalidRunLeavesNothingBehind) {

@@ -83,6 +83,20 @@ const pos = (row) => (Array.isArray(row) ? [row[0], row[1]] : [row.mean[0], row.
 // Standard errors may be null where they are undefined (a single repetition).
 const sePos = (row) => pos(row).map((v) => (typeof v === 'number' && Number.isFinite(v) ? v : 0));
 
+// Every page of a trajectories query: the server answers a page at a time
+// and names the next one's offset (null on the last page).
+async function allPages(path) {
+  const out = [];
+  let offset = 0;
+  for (let pages = 0; pages < 10000; pages += 1) {
+    const d = await api('GET', `${path}&limit=200&offset=${offset}`);
+    out.push(...trajectoriesOf(d));
+    if (!d || typeof d.next_offset !== 'number' || d.next_offset <= offset) break;
+    offset = d.next_offset;
+  }
+  return out;
+}
+
 // Flat [{agent, rep, trial}] from the trajectories endpoint.
 export function trajectoriesOf(d) {
   const out = [];
@@ -573,8 +587,8 @@ export class RunsView {
     const id = run.id;
     if (!this.trajCache.has(id)) {
       const agents = runAgents(run);
-      const p = Promise.all(agents.map((a) => api('GET', `v1/runs/${encodeURIComponent(id)}/trajectories?agent=${encodeURIComponent(a)}`)
-        .then((d) => trajectoriesOf(d).map((t) => ({ ...t, agent: t.agent === '?' ? a : t.agent })))))
+      const p = Promise.all(agents.map((a) => allPages(`v1/runs/${encodeURIComponent(id)}/trajectories?agent=${encodeURIComponent(a)}`)
+        .then((list) => list.map((t) => ({ ...t, agent: t.agent === '?' ? a : t.agent })))))
         .then((lists) => lists.flat());
       p.catch(() => this.trajCache.delete(id));
       this.trajCache.set(id, p);

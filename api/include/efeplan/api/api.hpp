@@ -28,6 +28,10 @@ struct Limits {
   int max_steps = 500;
   std::size_t max_body = 1 << 20;  // bytes
   int max_depth = 64;              // JSON nesting
+  // A run's cost (run_cost below) in step evaluations, and the numbers its
+  // trials store; 0: no limit.
+  unsigned long long max_run_cost = 2'000'000'000ULL;
+  unsigned long long max_run_values = 50'000'000ULL;
 };
 
 class ApiError : public std::runtime_error {
@@ -76,6 +80,24 @@ struct RunSpec {
   int repetitions = 0;
   uint64_t seed = 1;
 };
+// What a run may cost, before it runs:
+// - evaluations: agents x repetitions x steps x horizon x max_evaluations,
+//   the planner's step evaluations at most (every plan may use its whole
+//   evaluation budget, and one evaluation of the expected free energy and
+//   its gradient propagates the belief through `horizon` steps);
+// - values: the numbers its trials store (per trial: the true states and
+//   estimates with their covariances at steps + 1 times, per step the
+//   observation, control, planned controls over the horizon, and the
+//   solver's status, time and evaluations).
+// Saturates at the largest unsigned long long.
+struct RunCost {
+  unsigned long long evaluations = 0;
+  unsigned long long values = 0;
+};
+RunCost run_cost(const RunSpec& spec);
+
+// Validates a run request; past limits.max_run_cost or max_run_values it
+// is 422 limit_exceeded, naming the quota and the flag that raises it.
 RunSpec parse_run(const json& request, const Limits& limits);
 // Rebuild a RunSpec from a stored normalised config.
 RunSpec run_from_config(const json& config, const Limits& limits);
@@ -85,6 +107,16 @@ json trial_to_json(const Trial& trial);
 json summary_to_json(const AgentSummary& summary);
 
 json openapi_document(const Limits& limits);
+
+// The error codes of the contract: every `code` an error body can carry,
+// with its HTTP status and meaning. The one table the code and the OpenAPI
+// document share (its Error schema's enum, its description, x-error-codes).
+struct ErrorCode {
+  std::string_view code;
+  int status;
+  std::string_view meaning;
+};
+const std::vector<ErrorCode>& error_codes();
 json version_info();
 
 // Additions (beyond the original boundary) ---------------------------------
@@ -115,8 +147,19 @@ json run_to_json(const RunRecord& run);
 json run_list_to_json(const std::vector<RunRecord>& runs, int limit, int offset, int total);
 // One entry of GET /v1/runs/{id}/trajectories: {"agent", "rep", ...trial}
 // where trial is trial_to_json(...) (as stored).
-json trajectory_entry(const std::string& agent, int rep, const json& trial);
-// {"id", "trajectories": [entries]}
-json trajectories_to_json(const std::string& run_id, const std::vector<json>& entries);
+json trajectory_entry(const std::string& agent, int rep, json trial);
+// Paging of GET /v1/runs/{id}/trajectories: `limit` trials a page (default
+// and largest value), and a page ends early once its trials hold this many
+// bytes of stored JSON (always at least one trial), so a response's size and
+// the server's memory for it stay bounded whatever a run's trials hold.
+inline constexpr int kTrajectoryPageDefault = 20;
+inline constexpr int kTrajectoryPageMax = 200;
+inline constexpr std::size_t kTrajectoryPageBytes = std::size_t{16} << 20;
+
+// {"id", "trajectories": [entries], "limit", "offset", "total",
+// "next_offset"}: `total` trials match the request's agent and rep;
+// next_offset is where the next page starts (null on the last page).
+json trajectories_to_json(const std::string& run_id, std::vector<json> entries, int limit,
+                          int offset, long long total);
 
 }  // namespace efeplan::api

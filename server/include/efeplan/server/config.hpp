@@ -30,6 +30,12 @@ struct Config {
   int max_grid = 250;
   int max_steps = 500;
   std::size_t max_body = 1 << 20;
+  // Run cost quotas (api::run_cost): step evaluations of one run, numbers
+  // its trajectories store, and step evaluations of every run queued or
+  // executing together; 0: no limit.
+  unsigned long long max_run_cost = 2'000'000'000ULL;
+  unsigned long long max_run_values = 50'000'000ULL;
+  unsigned long long max_queued_cost = 8'000'000'000ULL;
   int keep_alive_max = 100;        // requests per connection
   int shutdown_timeout_ms = 5000;  // bound for in-flight work on SIGINT/SIGTERM
   bool access_log = true;

@@ -17,8 +17,9 @@
 #include "efeplan/server/front_door.hpp"
 #include "efeplan/server/metrics.hpp"
 #include "efeplan/server/queue.hpp"
+#include "efeplan/server/route_table.hpp"
 #include "efeplan/server/runs.hpp"
-#include "efeplan/server/static_files.hpp"
+#include "efeplan/server/static_assets.hpp"
 #include "efeplan/server/store.hpp"
 
 namespace efeplan::server {
@@ -53,12 +54,48 @@ class Routes {
   // 404 for a request no handler took; sets the headers on `res`.
   api::ApiError unrouted(const httplib::Request& req, httplib::Response& res) const;
 
-  // Marks the route, checks the API key for /v1/.
-  void begin(const char* route, const httplib::Request& req) const;
+  // One route of the table: marks its label, reads the body (POST,
+  // DELETE), checks the key, calls the handler, compresses the answer.
+  void dispatch(const Route& route, const httplib::Request& req, httplib::Response& res,
+                const httplib::ContentReader* reader) const;
   std::string read_body(const httplib::Request& req, const httplib::ContentReader& reader) const;
 
   void serve_static(const httplib::Request& req, httplib::Response& res) const;
   void metrics_text(httplib::Response& res) const;
+
+ public:
+  // The handlers of route_table() (route_table.hpp).
+  using Params = std::vector<std::string>;
+  void health(const httplib::Request&, httplib::Response&, const std::string&,
+              const Params&) const;
+  void metrics(const httplib::Request&, httplib::Response&, const std::string&,
+               const Params&) const;
+  void version(const httplib::Request&, httplib::Response&, const std::string&,
+               const Params&) const;
+  void openapi(const httplib::Request&, httplib::Response&, const std::string&,
+               const Params&) const;
+  void filter(const httplib::Request&, httplib::Response&, const std::string&,
+              const Params&) const;
+  void efe(const httplib::Request&, httplib::Response&, const std::string&, const Params&) const;
+  void plan(const httplib::Request&, httplib::Response&, const std::string&, const Params&) const;
+  void landscape(const httplib::Request&, httplib::Response&, const std::string&,
+                 const Params&) const;
+  void submit_run(const httplib::Request&, httplib::Response&, const std::string&,
+                  const Params&) const;
+  void list_runs(const httplib::Request&, httplib::Response&, const std::string&,
+                 const Params&) const;
+  void get_run(const httplib::Request&, httplib::Response&, const std::string&,
+               const Params&) const;
+  void delete_run(const httplib::Request&, httplib::Response&, const std::string&,
+                  const Params&) const;
+  void trajectories(const httplib::Request&, httplib::Response&, const std::string&,
+                    const Params&) const;
+  void dashboard(const httplib::Request&, httplib::Response&, const std::string&,
+                 const Params&) const;
+
+ private:
+  void compute(const char* route, api::json (*fn)(const api::json&, const api::Limits&),
+               bool planner_time, const std::string& body, httplib::Response& res) const;
 
   const Config& config_;
   api::Limits limits_;
@@ -66,7 +103,7 @@ class Routes {
   JobQueue& queue_;
   RunService& runs_;
   Metrics& metrics_;
-  StaticFiles static_files_;
+  StaticAssets static_assets_;
   std::string openapi_text_;
   std::chrono::steady_clock::time_point started_;
   std::function<FrontDoor::Stats()> front_door_stats_;

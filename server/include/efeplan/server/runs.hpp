@@ -36,6 +36,10 @@ class RunService {
     // How long DELETE waits for a running run to reach its next cancellation
     // check (the core checks at every planning step).
     std::chrono::milliseconds cancel_wait{3000};
+    // The summed cost (api::run_cost, step evaluations) of the runs queued
+    // or executing; a run that would take it past this is refused with 503
+    // and Retry-After. 0: no limit.
+    unsigned long long max_queued_cost = 0;
   };
 
   RunService(Store& store, JobQueue& queue, Options options);
@@ -58,18 +62,25 @@ class RunService {
   // DELETE /v1/runs/{id}: cancels it if queued or running, then removes it.
   // Returns the status it had. Throws 404.
   std::string remove(const std::string& id);
+  // The summed cost of the runs queued or executing (step evaluations).
+  [[nodiscard]] unsigned long long queued_cost() const;
 
  private:
   void execute(const std::string& id, const api::RunSpec& spec, const CancelToken& token);
   bool enqueue(JobQueue::Reservation&& slot, const std::string& id,
-               const std::shared_ptr<const api::RunSpec>& spec);
+               const std::shared_ptr<const api::RunSpec>& spec, std::shared_ptr<void> ticket);
   std::string new_id();
+  // Takes `cost` from the queued-cost budget; the returned ticket gives it
+  // back when the run's job is done or dropped. Throws SaturatedError.
+  std::shared_ptr<void> take_cost(unsigned long long cost);
 
   Store& store_;
   JobQueue& queue_;
   Options options_;
   std::mutex id_mutex_;
   std::mt19937_64 id_rng_;
+  std::shared_ptr<std::mutex> cost_mutex_ = std::make_shared<std::mutex>();
+  std::shared_ptr<unsigned long long> queued_cost_ = std::make_shared<unsigned long long>(0);
 };
 
 // RFC 3339 UTC with milliseconds: 2026-01-31T12:34:56.789Z.
