@@ -486,6 +486,41 @@ json trajectory_entry(const std::string& agent, int rep, json trial) {
   return j;
 }
 
+std::string trajectories_text(const std::string& run_id, const std::vector<StoredTrial>& trials,
+                              int limit, int offset, long long total) {
+  std::size_t bytes = 128 + run_id.size();
+  for (const StoredTrial& t : trials) bytes += t.data.size() + t.agent.size() + 32;
+  std::string out;
+  out.reserve(bytes);
+  out += "{\"id\":";
+  out += json(run_id).dump();
+  out += ",\"trajectories\":[";
+  for (std::size_t i = 0; i < trials.size(); ++i) {
+    const StoredTrial& t = trials[i];
+    if (i > 0) out += ',';
+    out += "{\"agent\":";
+    out += json(t.agent).dump();
+    out += ",\"rep\":";
+    out += std::to_string(t.rep);
+    const std::string_view d = t.data;
+    if (d.size() >= 2 && d.front() == '{' && d.back() == '}') {
+      const std::string_view inner = d.substr(1, d.size() - 2);
+      if (inner.find_first_not_of(" \t\r\n") != std::string_view::npos) {
+        out += ',';
+        out += inner;
+      }
+      out += '}';
+    } else {
+      out += '}';  // not an object (never stored so): the entry has agent and rep only
+    }
+  }
+  const long long next = static_cast<long long>(offset) + static_cast<long long>(trials.size());
+  out += "],\"limit\":" + std::to_string(limit) + ",\"offset\":" + std::to_string(offset) +
+         ",\"total\":" + std::to_string(total) + ",\"next_offset\":" +
+         (next < total && !trials.empty() ? std::to_string(next) : std::string("null")) + "}";
+  return out;
+}
+
 json trajectories_to_json(const std::string& run_id, std::vector<json> entries, int limit,
                           int offset, long long total) {
   const long long next = static_cast<long long>(offset) + static_cast<long long>(entries.size());

@@ -591,7 +591,8 @@ void Routes::trajectories(const Request& req, Response& res, const std::string&,
   filter.limit = int_param(req, "limit", api::kTrajectoryPageDefault, 1, api::kTrajectoryPageMax);
   filter.offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
   filter.max_bytes = api::kTrajectoryPageBytes;
-  send_json(res, 200, runs_.trajectories(params.at(0), filter));
+  res.status = 200;
+  res.set_content(runs_.trajectories(params.at(0), filter), "application/json");
 }
 
 void Routes::version(const Request&, Response& res, const std::string&, const Params&) const {

@@ -273,19 +273,18 @@ api::json RunService::list(int limit, int offset) const {
   return j;
 }
 
-api::json RunService::trajectories(const std::string& id, const TrialFilter& filter) const {
+std::string RunService::trajectories(const std::string& id, const TrialFilter& filter) const {
   if (!store_.get_run(id)) throw not_found(id);
-  std::vector<api::json> entries;
+  std::vector<api::StoredTrial> trials;
   {
     std::vector<TrialRecord> rows = store_.trials(id, filter);
-    entries.reserve(rows.size());
+    trials.reserve(rows.size());
     for (TrialRecord& t : rows) {
-      entries.push_back(api::trajectory_entry(t.agent_name, t.rep, api::json::parse(t.data)));
-      std::string().swap(t.data);  // the text goes as its parsed copy arrives
+      trials.push_back({std::move(t.agent_name), t.rep, std::move(t.data)});
     }
   }
-  return api::trajectories_to_json(id, std::move(entries), filter.limit, filter.offset,
-                                   store_.count_trials(id, filter));
+  return api::trajectories_text(id, trials, filter.limit, filter.offset,
+                                store_.count_trials(id, filter));
 }
 
 std::string RunService::remove(const std::string& id) {

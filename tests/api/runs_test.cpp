@@ -277,3 +277,34 @@ TEST(Runs, ResourceHelpers) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(RunWire, TrajectoriesTextIsTheJsonAnswerSplicedFromTheStoredText) {
+  efeplan::api::RunSpec spec = api::parse_run(run_request(), Limits{});
+  efeplan::MonteCarloOptions mc;
+  mc.repetitions = spec.repetitions;
+  mc.seed = spec.seed;
+  efeplan::MonteCarloResult result;
+  ASSERT_TRUE(efeplan::run_monte_carlo(spec.scenario, spec.agents, mc, result).ok());
+  std::vector<json> entries;
+  std::vector<api::StoredTrial> stored;
+  for (std::size_t a = 0; a < result.trials.size(); ++a) {
+    for (std::size_t r = 0; r < result.trials[a].size(); ++r) {
+      const std::string text = api::dump(api::trial_to_json(result.trials[a][r]));
+      entries.push_back(api::trajectory_entry(spec.agents[a].name, static_cast<int>(r),
+                                              json::parse(text)));
+      stored.push_back({spec.agents[a].name, static_cast<int>(r), text});
+    }
+  }
+  stored.push_back({"EFE\"quoted", 9, "{}"});
+  entries.push_back(api::trajectory_entry("EFE\"quoted", 9, json::object()));
+  const long long total = static_cast<long long>(entries.size()) + 3;
+  const std::string text = api::trajectories_text("run\"7", stored, 20, 2, total);
+  const json parsed = json::parse(text);
+  EXPECT_EQ(parsed, api::trajectories_to_json("run\"7", entries, 20, 2, total));
+  EXPECT_EQ(parsed["next_offset"], 2 + static_cast<long long>(entries.size()));
+  EXPECT_TRUE(json::parse(api::trajectories_text("x", {}, 20, 0, 0))["next_offset"].is_null());
+}
+
+}  // namespace

@@ -162,4 +162,16 @@ inline constexpr std::size_t kTrajectoryPageBytes = std::size_t{16} << 20;
 json trajectories_to_json(const std::string& run_id, std::vector<json> entries, int limit,
                           int offset, long long total);
 
+// The same answer as text, from the trials' stored JSON (each the text of
+// trial_to_json, an object): spliced, never parsed, so a page costs its
+// bytes once more in memory instead of a JSON tree ten times their size.
+// The keys are those of trajectories_to_json; only their order differs.
+struct StoredTrial {
+  std::string agent;
+  int rep = 0;
+  std::string data;  // dump(trial_to_json(...))
+};
+std::string trajectories_text(const std::string& run_id, const std::vector<StoredTrial>& trials,
+                              int limit, int offset, long long total);
+
 }  // namespace efeplan::api

@@ -58,7 +58,9 @@ class RunService {
   // GET /v1/runs, newest first.
   [[nodiscard]] api::json list(int limit, int offset) const;
   // GET /v1/runs/{id}/trajectories; throws 404.
-  [[nodiscard]] api::json trajectories(const std::string& id, const TrialFilter& filter) const;
+  // The JSON text (api::trajectories_text): one page, spliced from the
+  // stored trials.
+  [[nodiscard]] std::string trajectories(const std::string& id, const TrialFilter& filter) const;
   // DELETE /v1/runs/{id}: cancels it if queued or running, then removes it.
   // Returns the status it had. Throws 404.
   std::string remove(const std::string& id);
