@@ -404,6 +404,10 @@ void Routes::metrics_text(Response& res) const {
                     static_cast<double>(queue_.running())});
   gauges.push_back(
       {"efeplan_run_workers", "Run worker threads.", "", static_cast<double>(queue_.workers())});
+  gauges.push_back({"efeplan_run_queued_cost",
+                    "Summed cost of the runs queued or executing, in planner step evaluations "
+                    "(at most --max-queued-cost).",
+                    "", static_cast<double>(runs_.queued_cost())});
   if (front_door_stats_) {
     const FrontDoor::Stats fd = front_door_stats_();
     gauges.push_back({"efeplan_http_open_connections", "Open client connections.", "",

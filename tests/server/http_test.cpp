@@ -7,10 +7,12 @@
 #include <gtest/gtest.h>
 #include <zlib.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <regex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "harness.hpp"
@@ -213,6 +215,44 @@ TEST_F(Dashboard, AssetsAreVersionedCompressedAndRevalidated) {
             "");
 }
 
+// Browsers asking for the Plotly bundle with Brotli, many at once: each is
+// sent its stored bytes, and /healthz and a plan answer meanwhile.
+TEST_F(Dashboard, ManyBrowsersAtOnceDoNotStallTheServer) {
+  const std::string bundle = "/node_modules/plotly.js-cartesian-dist-min/plotly-cartesian.min.js";
+  std::atomic<int> ok{0};
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> browsers;
+  for (int i = 0; i < 8; ++i) {
+    browsers.emplace_back([&] {
+      for (int k = 0; k < 10 && !stop; ++k) {
+        const RawResponse r = get(port(), bundle, {"Accept-Encoding: gzip, deflate, br"});
+        if (r.status == 200 && header_value(r.head, "Content-Encoding") == "br") ++ok;
+      }
+    });
+  }
+  double worst_health = 0;
+  double worst_plan = 0;
+  auto c = server_->client();
+  for (int i = 0; i < 10; ++i) {
+    Clock::time_point t0 = Clock::now();
+    auto h = c.Get("/healthz");
+    worst_health = std::max(worst_health, ms_since(t0));
+    EXPECT_TRUE(h && h->status == 200);
+    t0 = Clock::now();
+    auto p = c.Post("/v1/plan", api::dump(plan_request()), "application/json");
+    worst_plan = std::max(worst_plan, ms_since(t0));
+    EXPECT_TRUE(p && p->status == 200);
+  }
+  stop = true;
+  for (auto& b : browsers) b.join();
+  std::printf("[static] 8 browsers fetching the Brotli bundle (%d answers): /healthz <= %.1f ms, "
+              "plan <= %.1f ms\n",
+              ok.load(), worst_health, worst_plan);
+  EXPECT_GT(ok.load(), 0);
+  EXPECT_LT(worst_health, 300.0);
+  EXPECT_LT(worst_plan, 1000.0);
+}
+
 // A server with a small run cost quota and a small queued cost quota.
 class Quotas : public ::testing::Test {
  protected:
@@ -295,6 +335,11 @@ TEST_F(Quotas, QueuedCostIsBoundedAndALegitimateClientIsServedMeanwhile) {
   }
   EXPECT_EQ(refused, 8);
   EXPECT_EQ(body_json(c.Get("/v1/runs"))["total"], 1);
+  // /metrics shows the cost held.
+  auto m = c.Get("/metrics");
+  ASSERT_TRUE(m);
+  EXPECT_NE(m->body.find("efeplan_run_queued_cost 90000000"), std::string::npos)
+      << m->body.substr(0, 4000);
 
   // Meanwhile the running run does not slow /healthz or a plan.
   double worst_health = 0;
