@@ -113,6 +113,7 @@ bool RunService::enqueue(JobQueue::Reservation&& slot, const std::string& id,
   return queue_.submit(std::move(slot), id,
                        [this, id, spec, ticket = std::move(ticket)](const CancelToken& token) {
                          execute(id, *spec, token);
+                         (void)ticket;  // held, not used: its release is the point
                        });
 }
 
