@@ -38,6 +38,7 @@ hd_build() {
 hd_start() {
   mkdir -p "$hd_tmp/web"
   printf '<!doctype html><title>efeplan</title>\n' >"$hd_tmp/web/index.html"
+  printf 'index.html\n' >"$hd_tmp/web/static-files.txt"
   "${hd_wrap[@]}" "$hd_bin" --host "$hd_host" --port 0 --db "$hd_tmp/hardening.db" --web-root "$hd_tmp/web" \
     --no-access-log "$@" >"$hd_tmp/server.out" 2>"$hd_tmp/server.err" &
   hd_pid=$!
