@@ -263,10 +263,48 @@ TEST(Runs, ResourceHelpers) {
   EXPECT_FALSE(list["runs"][0].contains("config"));
   EXPECT_EQ(list["total"], 1);
   const json t = api::trajectories_to_json(
-      "7", {api::trajectory_entry("EFE1", 2, json::parse(R"({"controls": []})"))});
+      "7", {api::trajectory_entry("EFE1", 2, json::parse(R"({"controls": []})"))}, 1, 4, 6);
+  EXPECT_EQ(t["next_offset"], 5);
+  EXPECT_EQ(t["total"], 6);
+  EXPECT_EQ(t["limit"], 1);
+  EXPECT_EQ(t["offset"], 4);
+  EXPECT_TRUE(api::trajectories_to_json("7", {api::trajectory_entry("EFE1", 5, json::object())},
+                                        1, 5, 6)["next_offset"]
+                  .is_null());
   EXPECT_EQ(t["trajectories"][0]["agent"], "EFE1");
   EXPECT_EQ(t["trajectories"][0]["rep"], 2);
   EXPECT_TRUE(t["trajectories"][0].contains("controls"));
+}
+
+}  // namespace
+
+namespace {
+
+TEST(RunWire, TrajectoriesTextIsTheJsonAnswerSplicedFromTheStoredText) {
+  efeplan::api::RunSpec spec = api::parse_run(run_request(), Limits{});
+  efeplan::MonteCarloOptions mc;
+  mc.repetitions = spec.repetitions;
+  mc.seed = spec.seed;
+  efeplan::MonteCarloResult result;
+  ASSERT_TRUE(efeplan::run_monte_carlo(spec.scenario, spec.agents, mc, result).ok());
+  std::vector<json> entries;
+  std::vector<api::StoredTrial> stored;
+  for (std::size_t a = 0; a < result.trials.size(); ++a) {
+    for (std::size_t r = 0; r < result.trials[a].size(); ++r) {
+      const std::string text = api::dump(api::trial_to_json(result.trials[a][r]));
+      entries.push_back(api::trajectory_entry(spec.agents[a].name, static_cast<int>(r),
+                                              json::parse(text)));
+      stored.push_back({spec.agents[a].name, static_cast<int>(r), text});
+    }
+  }
+  stored.push_back({"EFE\"quoted", 9, "{}"});
+  entries.push_back(api::trajectory_entry("EFE\"quoted", 9, json::object()));
+  const long long total = static_cast<long long>(entries.size()) + 3;
+  const std::string text = api::trajectories_text("run\"7", stored, 20, 2, total);
+  const json parsed = json::parse(text);
+  EXPECT_EQ(parsed, api::trajectories_to_json("run\"7", entries, 20, 2, total));
+  EXPECT_EQ(parsed["next_offset"], 2 + static_cast<long long>(entries.size()));
+  EXPECT_TRUE(json::parse(api::trajectories_text("x", {}, 20, 0, 0))["next_offset"].is_null());
 }
 
 }  // namespace

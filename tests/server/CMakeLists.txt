@@ -37,4 +37,14 @@ if(TARGET efeplan-server)
   # the port, closed- and open-loop load), each while a legitimate client
   # measures /healthz and a plan.
   efeplan_server_process_tests(efeplan_server_attack_tests attacks_test.cpp)
+  # The HTTP layer: the dashboard's files, compact answers, run quotas.
+  efeplan_server_process_tests(efeplan_server_http_tests http_test.cpp)
+  target_link_libraries(efeplan_server_http_tests PRIVATE PkgConfig::ZLIB_PC PkgConfig::BROTLIDEC)
+  target_compile_definitions(efeplan_server_http_tests PRIVATE
+    EFEPLAN_WEB_ROOT="${PROJECT_SOURCE_DIR}/web")
+  # The route table (server/src/routes.cpp) against the OpenAPI document.
+  add_executable(efeplan_server_route_tests route_table_test.cpp)
+  target_link_libraries(efeplan_server_route_tests
+    PRIVATE efeplan::server GTest::gtest_main efeplan::warnings)
+  gtest_discover_tests(efeplan_server_route_tests PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
 endif()
