@@ -16,8 +16,12 @@ const std::vector<ErrorCode>& error_codes() {
       {"bad_request", 400, "the HTTP request is malformed"},
       {"invalid_header", 400, "a header is malformed, repeated where it must not be, or has a "
                               "control character"},
-      // 401, 404, 405.
+      // 401, 403, 404, 405, 421.
       {"unauthorized", 401, "the server has an API key and the request lacks it (WWW-Authenticate)"},
+      {"forbidden_origin", 403, "a cross-site request: its Origin is neither the server's own nor "
+                                "in --allowed-origins"},
+      {"unknown_host", 421, "the Host header names a host the server does not serve (a DNS "
+                            "rebinding guard; --allowed-hosts adds names)"},
       {"not_found", 404, "no such route, run or file"},
       {"method_not_allowed", 405, "the route exists without this method (Allow lists them)"},
       // The front door's limits on a request.
@@ -25,6 +29,7 @@ const std::vector<ErrorCode>& error_codes() {
       {"body_too_large", 413, "the body is over --max-body"},
       {"uri_too_long", 414, "the request target is too long"},
       {"unsupported_encoding", 415, "the body is compressed (Content-Encoding); send plain JSON"},
+      {"unsupported_media_type", 415, "a body whose Content-Type is not application/json"},
       {"header_too_large", 431, "the request's head is too large"},
       {"unsupported_transfer_encoding", 501, "a Transfer-Encoding other than chunked"},
       // 422: JSON that breaks the contract; `path` points at the field.

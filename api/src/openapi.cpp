@@ -55,7 +55,13 @@ void add_error_table(json& doc) {
   response("RequestTimeout", "The request's head or body did not arrive in time");
   response("HeaderTooLarge", "The request's head is too large");
   response("NotImplemented", "A Transfer-Encoding other than chunked");
-  response("UnsupportedMediaType", "The body is compressed (Content-Encoding); send plain JSON");
+  response("UnsupportedMediaType",
+           "The body is compressed (Content-Encoding) or its Content-Type is not "
+           "application/json; send plain JSON");
+  response("ForbiddenOrigin",
+           "A cross-site request: its Origin is neither the server's own nor in --allowed-origins");
+  response("MisdirectedRequest",
+           "The Host header names a host the server does not serve (--allowed-hosts)");
   response("UriTooLong", "The request target is too long");
   response("RangeNotSatisfiable", "A Range header that the file cannot satisfy");
   response("MethodNotAllowed",
@@ -75,6 +81,8 @@ void add_error_table(json& doc) {
       };
       add("400", "BadRequest");
       add("405", "MethodNotAllowed");
+      add("421", "MisdirectedRequest");
+      if (method == "post" || method == "delete") add("403", "ForbiddenOrigin");
       add("408", "RequestTimeout");
       add("414", "UriTooLong");
       add("431", "HeaderTooLarge");
