@@ -142,6 +142,8 @@ for r in $(seq "$repeats"); do
     "$(all_pages 200 -H 'Accept-Encoding: identity')"
 done
 
+awk '/^VmHWM:/ {printf "server peak RSS after it all: %.1f MiB\n", $2 / 1024}' "/proc/$pid/status"
+
 # The cost of compressing an API answer against the bytes it saves.
 curl -sS -H 'Accept-Encoding: identity' -o "$tmp/traj.json" \
   "$base/v1/runs/$id/trajectories?limit=200"
