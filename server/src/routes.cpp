@@ -187,6 +187,12 @@ std::string Routes::read_body(const Request& req, const httplib::ContentReader& 
   const bool declared_too_large = !chunked && ec == std::errc() &&
                                   p == length.data() + length.size() && declared > config_.max_body;
   bool too_large = false;
+  // The front door has the whole body in memory: one allocation of the
+  // declared size instead of a string that doubles its way up (each
+  // doubling a copy, and fresh pages to fault in, for a 2 MB body).
+  if (!chunked && ec == std::errc() && !declared_too_large) {
+    body.reserve(static_cast<std::size_t>(declared));
+  }
   // Counts the bytes after any Content-Encoding is undone, so a small
   // compressed body cannot expand past the limit.
   const bool ok = reader([&](const char* data, size_t n) {

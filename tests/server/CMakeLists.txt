@@ -11,15 +11,21 @@ gtest_discover_tests(efeplan_server_unit_tests PROPERTIES LABELS "server" DISCOV
 
 # efeplan_server_process_tests(<name> <sources>...): GoogleTest executables
 # that start the real efeplan-server binary (through harness.cpp).
+# SERIAL: the tests measure load and latency, so CTest runs each alone.
 function(efeplan_server_process_tests name)
-  add_executable(${name} harness.cpp ${ARGN})
+  cmake_parse_arguments(arg "SERIAL" "" "" ${ARGN})
+  add_executable(${name} harness.cpp ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name}
     PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::HTTPLIB
             GTest::gtest_main Threads::Threads efeplan::warnings)
   target_compile_definitions(${name} PRIVATE
     EFEPLAN_SERVER_BINARY="$<TARGET_FILE:efeplan-server>")
   add_dependencies(${name} efeplan-server)
-  gtest_discover_tests(${name} PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
+  set(serial "")
+  if(arg_SERIAL)
+    set(serial RUN_SERIAL TRUE)
+  endif()
+  gtest_discover_tests(${name} PROPERTIES LABELS "server" ${serial} DISCOVERY_TIMEOUT 30)
 endfunction()
 
 if(TARGET efeplan-server)
@@ -36,7 +42,7 @@ if(TARGET efeplan-server)
   # unread responses, junk methods, CSRF, DNS rebinding, a second server on
   # the port, closed- and open-loop load), each while a legitimate client
   # measures /healthz and a plan.
-  efeplan_server_process_tests(efeplan_server_attack_tests attacks_test.cpp)
+  efeplan_server_process_tests(efeplan_server_attack_tests attacks_test.cpp SERIAL)
   # The HTTP layer: the dashboard's files, compact answers, run quotas.
   efeplan_server_process_tests(efeplan_server_http_tests http_test.cpp)
   target_link_libraries(efeplan_server_http_tests PRIVATE PkgConfig::ZLIB_PC PkgConfig::BROTLIDEC)
