@@ -34,7 +34,8 @@ if(TARGET efeplan-server)
     runs_test.cpp
     robustness_test.cpp
     hostile_input_test.cpp
-    access_test.cpp)
+    access_test.cpp
+    SERIAL)
   # The front door (server/src/front_door.cpp) over raw sockets: body limits,
   # slow heads, admission control, connection limit, header tricks.
   efeplan_server_process_tests(efeplan_server_front_door_tests front_door_test.cpp)
