@@ -686,13 +686,10 @@ std::map<std::string, int64_t> Store::count_by_status() const {
   return out;
 }
 
-std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter& filter) const {
-  auto c = reader();
-  auto s = c->prepare(
-      "SELECT t.agent, t.agent_name, t.rep, t.ok, t.message, t.data "
-      "FROM trials t JOIN runs r ON r.seq = t.run_seq "
-      "WHERE r.id = ?1 AND (?2 IS NULL OR t.agent_name = ?2) AND (?3 IS NULL OR t.rep = ?3) "
-      "ORDER BY t.agent, t.rep LIMIT ?4 OFFSET ?5");
+// ?1 the run id, ?2 the agent name or NULL, ?3 the repetition or NULL: the
+// WHERE clause that trials() and count_trials() share.
+template <typename Statement>
+void bind_trial_filter(Statement& s, const std::string& id, const TrialFilter& filter) {
   s.bind(1, id);
   if (filter.agent_name) {
     s.bind(2, *filter.agent_name);
@@ -704,6 +701,16 @@ std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter&
   } else {
     s.bind_null(3);
   }
+}
+
+std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter& filter) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT t.agent, t.agent_name, t.rep, t.ok, t.message, t.data "
+      "FROM trials t JOIN runs r ON r.seq = t.run_seq "
+      "WHERE r.id = ?1 AND (?2 IS NULL OR t.agent_name = ?2) AND (?3 IS NULL OR t.rep = ?3) "
+      "ORDER BY t.agent, t.rep LIMIT ?4 OFFSET ?5");
+  bind_trial_filter(s, id, filter);
   s.bind(4, filter.limit).bind(5, filter.offset);
   std::vector<TrialRecord> out;
   std::size_t bytes = 0;
@@ -727,17 +734,7 @@ int64_t Store::count_trials(const std::string& id, const TrialFilter& filter) co
   auto s = c->prepare(
       "SELECT COUNT(*) FROM trials t JOIN runs r ON r.seq = t.run_seq "
       "WHERE r.id = ?1 AND (?2 IS NULL OR t.agent_name = ?2) AND (?3 IS NULL OR t.rep = ?3)");
-  s.bind(1, id);
-  if (filter.agent_name) {
-    s.bind(2, *filter.agent_name);
-  } else {
-    s.bind_null(2);
-  }
-  if (filter.rep) {
-    s.bind(3, *filter.rep);
-  } else {
-    s.bind_null(3);
-  }
+  bind_trial_filter(s, id, filter);
   return s.step() ? s.i64(0) : 0;
 }
 
