@@ -18,6 +18,9 @@ add_library(efeplan_api
   src/body.cpp
   src/field.cpp
   src/wire.cpp
+  src/plugins.cpp
+  src/accuracy.cpp
+  src/openapi_registries.cpp
   src/endpoints.cpp
   src/runs.cpp
   src/openapi.cpp

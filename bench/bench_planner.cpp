@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <vector>
 
+#include "efeplan/moments.hpp"
 #include "efeplan/planner.hpp"
 #include "efeplan/presets.hpp"
 
@@ -90,6 +91,68 @@ BENCHMARK(BM_EfeGradient)
     ->ArgsProduct({{0, 1, 2, 3, 4}, {5}, {2}})
     ->ArgsProduct({{1}, {1, 10, 20, 50}, {2}})
     ->ArgsProduct({{1, 3}, {5}, {3, 4, 6}});
+
+// Every registered approximation: one EFE evaluation with gradient on the
+// paper's sensor, T = 5. args: approximation index (registry order), D_x / 2,
+// GH order (GH only).
+void BM_EfeGradientByApproximation(benchmark::State& state) {
+  const auto& types = approximation_types();
+  const auto idx = static_cast<size_t>(state.range(0));
+  if (idx >= types.size()) {
+    state.SkipWithError("no such approximation");
+    return;
+  }
+  const Model model = chain_model(static_cast<int>(state.range(1)));
+  const Scenario sc = presets::kouw2024();
+  Objective o;
+  (void)Approximation::find(types[idx]->name, o.approximation);
+  o.ut.order = static_cast<int>(state.range(2));
+  const int T = 5;
+  EfeEvaluator ev(model, belief_for(model.state_dim()), sc.goal, o, T);
+  if (!ev.status().ok()) {
+    state.SkipWithError(ev.status().message.c_str());
+    return;
+  }
+  std::vector<double> u(static_cast<size_t>(T * 2)), g(u.size());
+  for (size_t i = 0; i < u.size(); ++i) u[i] = 0.3 * std::sin(1.0 + static_cast<double>(i));
+  double total = 0;
+  g_allocations = 0;
+  g_counting = true;
+  long evals = 0;
+  for (auto _ : state) {
+    const Status st = ev.evaluate(u.data(), g.data(), total);
+    benchmark::DoNotOptimize(st);
+    benchmark::DoNotOptimize(total);
+    ++evals;
+  }
+  g_counting = false;
+  state.counters["allocs_per_eval"] =
+      static_cast<double>(g_allocations.load()) / static_cast<double>(evals);
+  state.SetLabel(types[idx]->name +
+                 (types[idx]->name == "GH" ? " p=" + std::to_string(o.ut.order) : "") +
+                 " Dx=" + std::to_string(model.state_dim()));
+}
+// Registry order is file-name order: CKF, ET1, ET2, GH, UT.
+BENCHMARK(BM_EfeGradientByApproximation)
+    ->ArgsProduct({{0, 1, 2, 3, 4}, {2, 3, 6}, {5}})
+    ->ArgsProduct({{3}, {2}, {3, 7, 11, 15}})
+    ->Unit(benchmark::kMicrosecond);
+
+// The Monte Carlo reference of POST /v1/moments at the paper's first belief.
+// arg: samples.
+void BM_ReferenceMoments(benchmark::State& state) {
+  const Scenario sc = presets::kouw2024();
+  for (auto _ : state) {
+    ReferenceMoments ref;
+    const Status st = reference_moments(sc.model.sensor, sc.model.R, sc.initial_belief,
+                                        state.range(0), 1, ref);
+    benchmark::DoNotOptimize(st);
+    benchmark::DoNotOptimize(ref.mean);
+  }
+  state.SetItemsProcessed(state.iterations() * state.range(0));
+}
+BENCHMARK(BM_ReferenceMoments)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond);
+
 
 // One planning step of the paper's experiment: args agent, which belief
 // (0: the first step; 1: mid-course, the belief after 10 steps of an EFE2

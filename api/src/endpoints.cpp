@@ -24,8 +24,9 @@ namespace codes = detail::codes;
 namespace {
 
 bool at_station(const Model& model, const StateVec& x) {
-  if (model.sensor.kind() == Sensor::Kind::kPosition || x.size() < 2) return false;
-  return model.sensor.nearest_station_distance(Vec2(x(0), x(1))) < model.sensor.min_range();
+  if (model.sensor.num_stations() == 0 || model.sensor.max_read_index() >= x.size()) return false;
+  return model.sensor.nearest_station_distance(model.sensor.position_of(x)) <
+         model.sensor.min_range();
 }
 
 json observation_json(const ObsVec& mean, const ObsMat& cov) {
@@ -124,18 +125,15 @@ Problem parse_problem(const Field& r) {
 
 json filter(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "approximation", "ut", "control", "observation", "steps"},
-               "a filter request");
+  std::vector<std::string_view> allowed = {"model",   "belief",      "approximation",
+                                           "control", "observation", "steps"};
+  const auto keys = detail::rule_param_keys();
+  for (const std::string& k : keys) allowed.emplace_back(k);
+  r.allow_only(allowed, "a filter request");
   const Model model = detail::parse_model(r.required("model"));
   Gaussian belief = detail::parse_belief(r.required("belief"), model);
   const Approximation approx = detail::parse_approximation(r.required("approximation"));
-  UtParams ut;
-  if (auto u = r.optional("ut")) {
-    if (approx != Approximation::kUT) {
-      u->fail(codes::kUnknownField, "'ut' applies to approximation UT only");
-    }
-    ut = detail::parse_ut(*u, model.state_dim());
-  }
+  const UtParams ut = detail::read_rule_block(r, approx, model);
   const int du = model.control_dim(), dy = model.obs_dim();
   const std::string du_name = "D_u = " + std::to_string(du),
                     dy_name = "D_y = " + std::to_string(dy);
@@ -340,10 +338,26 @@ json grid_json(const Eigen::MatrixXd& v,
 
 json landscape(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "goal", "cov", "base_state", "x", "y", "objectives", "components"},
+  r.allow_only({"model", "goal", "cov", "base_state", "x", "y", "objectives", "components",
+                "values", "reference"},
                "a landscape request");
   const Model model = detail::parse_model(r.required("model"));
-  const detail::GoalWire goal = detail::parse_goal(r.required("goal"), model);
+  bool kl_map = false;
+  if (auto v = r.optional("values")) {
+    kl_map = detail::choose(*v, {"objective", "kl_to_reference"}, "values") == "kl_to_reference";
+  }
+  if (!kl_map && r.has("reference")) {
+    detail::reject(codes::kUnknownField, "'reference' applies to \"values\": \"kl_to_reference\"",
+                   "/reference");
+  }
+  // The error map needs no goal; the objective map does.
+  detail::GoalWire goal;
+  if (!kl_map || r.has("goal")) {
+    goal = detail::parse_goal(r.required("goal"), model);
+  } else {
+    goal.goal.mean = ObsVec::Zero(model.obs_dim());
+    goal.goal.cov = ObsMat::Identity(model.obs_dim(), model.obs_dim());
+  }
   const int dx = model.state_dim();
   const std::string dx_name = "D_x = " + std::to_string(dx);
   const StateMat cov = detail::state_covariance(r.required("cov"), dx, dx_name);
@@ -400,8 +414,32 @@ json landscape(const json& request, const Limits& limits) {
   }
 
   Landscape ls;
-  if (const Status st = compute_landscape(model, goal.goal, cov, base, gx, gy, objectives, ls);
-      !st.ok()) {
+  if (kl_map) {
+    long long samples = 2000;
+    uint64_t seed = 1;
+    const long long points = static_cast<long long>(gx.n) * gy.n;
+    if (auto fr = r.optional("reference")) {
+      fr->allow_only({"samples", "seed"}, "reference");
+      if (auto fs = fr->optional("samples")) samples = fs->integer(100, limits.max_moment_samples);
+      if (auto fs = fr->optional("seed")) seed = fs->unsigned64();
+    }
+    if (points * samples > 10 * limits.max_moment_samples) {
+      detail::reject(codes::kLimitExceeded,
+                     std::to_string(points) + " grid points x " + std::to_string(samples) +
+                         " samples exceed this server's limit of " +
+                         std::to_string(10 * limits.max_moment_samples) +
+                         " draws for an error map (10 x --max-moment-samples)",
+                     r.has("reference") ? "/reference/samples" : "/x/n");
+    }
+    if (const Status st =
+            compute_error_landscape(model, cov, base, gx, gy, objectives, samples, seed, ls);
+        !st.ok()) {
+      detail::core_failure(st, st.code == Code::kNotPositiveDefinite ? "/cov" : "/x",
+                           "the error map could not be computed");
+    }
+  } else if (const Status st =
+                 compute_landscape(model, goal.goal, cov, base, gx, gy, objectives, ls);
+             !st.ok()) {
     // Whole-grid failures: a covariance that is not usable, or numbers too
     // large for the sensor's moments somewhere on the grid.
     detail::core_failure(st, st.code == Code::kNotPositiveDefinite ? "/cov" : "/x",
@@ -445,10 +483,15 @@ json landscape(const json& request, const Limits& limits) {
   out["values"] = std::move(values);
   out["minimizers"] = std::move(minimizers);
   out["undefined_points"] = std::move(undefined);
-  if (components) {
+  if (components && !kl_map) {
     out["risk"] = std::move(risk);
     out["ambiguity"] = std::move(amb);
+  } else if (components) {
+    // The error map's component: each approximation's ambiguity minus the
+    // reference's.
+    out["ambiguity_error"] = std::move(amb);
   }
+  if (kl_map) out["values_kind"] = "kl_to_reference";
   if (detail::has_non_finite(out)) {
     detail::reject(codes::kNumericalFailure, "the grid is beyond the range of a double", "/x");
   }

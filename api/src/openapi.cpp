@@ -9,6 +9,7 @@
 
 #include "efeplan/api/api.hpp"
 #include "field.hpp"
+#include "plugins.hpp"
 
 namespace efeplan::api {
 
@@ -213,6 +214,7 @@ void set_example(json& doc, const std::string& path, const std::string& status, 
 json openapi_document(const Limits& limits) {
   json doc = json::parse(detail::openapi_json_text());
   add_error_table(doc);
+  detail::add_registries(doc);
   json& s = doc["components"]["schemas"];
   s["PlanRequest"]["properties"]["horizon"]["maximum"] = limits.max_horizon;
   s["EfeRequest"]["properties"]["controls"]["maxItems"] = limits.max_horizon;

@@ -40,7 +40,7 @@ json scenario_json(const Scenario& s) {
   j["initial_state"] = s.initial_state;
   j["initial_belief"] = s.initial_belief;
   j["goal"] = s.goal;
-  j["goal_position"] = json::array({s.goal_position.x(), s.goal_position.y()});
+  j["goal_position"] = s.goal_position;
   j["steps"] = s.steps;
   j["horizon"] = s.plan.horizon;
   j["control_bounds"] = s.plan.bounds;
@@ -53,40 +53,37 @@ json agent_json(const Agent& a) {
   json j = json::object();
   j["name"] = a.name;
   j["objective"] = a.objective;
-  j["filter"] = detail::approximation_wire_name(a.filter);
-  if (a.filter == Approximation::kUT) j["filter_ut"] = a.filter_ut;
+  j["filter"] = approximation_name(a.filter);
+  detail::write_rule_params(j, a.filter, a.filter_ut, "filter_");
   return j;
 }
 
 // Where final distances are measured from: the scenario's goal_position; else
 // the position of a goal given as {state, cov}; else the position whose
 // observation is the goal mean, for sensors that determine it.
-Vec2 goal_position(const Field& sc, const detail::GoalWire& goal, const Model& model) {
-  if (auto gp = sc.optional("goal_position")) {
-    const StateVec v = gp->vector<StateVec>(2, "2 (x1, x2)");
-    return v.head<2>();
-  }
-  if (goal.state) return goal.state->head<2>();
+PointVec goal_position(const Field& sc, const detail::GoalWire& goal, const Model& model) {
   const Sensor& sensor = model.sensor;
-  const ObsVec& y = goal.goal.mean;
-  switch (sensor.kind()) {
-    case Sensor::Kind::kPosition:
-      return y.head<2>();
-    case Sensor::Kind::kRangeBearing:
-    case Sensor::Kind::kBeacons:
-      return sensor.station(0) + y(0) * Vec2(std::cos(y(1)), std::sin(y(1)));
-    default:
-      detail::reject(codes::kMissingField,
-                     "a goal given as an observation mean of a range-only or bearing-only "
-                     "sensor does not fix a position: give scenario.goal_position or the goal "
-                     "as {state, cov}",
-                     "/scenario/goal_position");
+  const auto pd = static_cast<Eigen::Index>(sensor.position_indices().size());
+  if (auto gp = sc.optional("goal_position")) {
+    return gp->vector<PointVec>(pd, std::to_string(pd) + " (the sensor's position components)");
   }
-  return Vec2::Zero();
+  if (goal.state) return sensor.position_of(*goal.state);
+  PointVec p;
+  if (!sensor.position_from_observation(goal.goal.mean, p).ok()) {
+    detail::reject(codes::kMissingField,
+                   "a goal given as an observation mean of a " + std::string(sensor.kind_name()) +
+                       " sensor does not fix a position: give scenario.goal_position or the "
+                       "goal as {state, cov}",
+                   "/scenario/goal_position");
+  }
+  return p;
 }
 
 bool is_shorthand(std::string_view n) {
-  return n == "EFE1" || n == "EFE2" || n == "EFER" || n == "EFEU" || n == "MPC";
+  for (const AgentPreset& a : agent_presets()) {
+    if (a.name == n) return true;
+  }
+  return false;
 }
 
 // The agent a shorthand name stands for, under the preset (if any).
@@ -132,13 +129,15 @@ Agent shorthand_agent(const std::string& name, const std::string& preset, const 
 Agent parse_agent(const Field& f, const std::string& preset, const Model& model,
                   const detail::GoalWire& goal) {
   if (f.value().is_string()) {
-    const auto name = f.choice<std::string>(
-        {{"EFE1", "EFE1"}, {"EFE2", "EFE2"}, {"EFER", "EFER"}, {"EFEU", "EFEU"}, {"MPC", "MPC"}},
-        "agent");
+    const std::string name = detail::choose(f, detail::agent_names(), "agent");
     return shorthand_agent(name, preset, model, goal, f);
   }
   f.expect_object();
-  f.allow_only({"name", "objective", "filter", "filter_ut"}, "an agent");
+  std::vector<std::string_view> allowed = {"name", "objective", "filter"};
+  std::vector<std::string> filter_keys;
+  for (const std::string& k : detail::rule_param_keys()) filter_keys.push_back("filter_" + k);
+  for (const std::string& k : filter_keys) allowed.emplace_back(k);
+  f.allow_only(allowed, "an agent");
   const Field fn = f.required("name");
   const std::string name = fn.string(100);
   if (name.empty()) fn.fail(codes::kOutOfRange, "the agent's name must not be empty");
@@ -150,18 +149,21 @@ Agent parse_agent(const Field& f, const std::string& preset, const Model& model,
     a = shorthand_agent(name, preset, model, goal, f);
   } else {
     detail::reject(codes::kMissingField,
-                   "agent '" + name +
-                       "' is not a shorthand (EFE1, EFE2, EFER, EFEU, MPC): give "
-                       "its 'objective'",
+                   "agent '" + name + "' is not a shorthand (" + [] {
+                     std::string n;
+                     for (const std::string& an : detail::agent_names()) n += (n.empty() ? "" : ", ") + an;
+                     return n;
+                   }() + "): give its 'objective'",
                    f.path_to("objective"));
   }
   a.name = name;
   if (auto flt = f.optional("filter")) a.filter = detail::parse_approximation(*flt);
-  if (auto u = f.optional("filter_ut")) {
-    if (a.filter != Approximation::kUT) {
-      u->fail(codes::kUnknownField, "'filter_ut' applies to filter UT only");
+  {
+    const UtParams given = detail::read_rule_block(f, a.filter, model, "filter_");
+    const ApproximationType* ft = a.filter.type();
+    if (ft != nullptr && !ft->params_key.empty() && f.has("filter_" + ft->params_key)) {
+      a.filter_ut = given;
     }
-    a.filter_ut = detail::parse_ut(*u, model.state_dim());
   }
   return a;
 }

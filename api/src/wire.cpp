@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "efeplan/linalg.hpp"
+#include "plugins.hpp"
 
 namespace efeplan {
 
@@ -26,28 +27,9 @@ void to_json(json& j, const LinearDynamics& d) {
 }
 
 void to_json(json& j, const Model& m) {
-  json sensor = json::object();
-  sensor["type"] = api::detail::sensor_type_name(m.sensor.kind());
-  switch (m.sensor.kind()) {
-    case Sensor::Kind::kRangeBearing:
-    case Sensor::Kind::kRange:
-    case Sensor::Kind::kBearing:
-      sensor["station"] = m.sensor.station(0);
-      break;
-    case Sensor::Kind::kBeacons: {
-      json st = json::array();
-      for (int i = 0; i < m.sensor.num_stations(); ++i) st.push_back(json(m.sensor.station(i)));
-      sensor["stations"] = std::move(st);
-      break;
-    }
-    case Sensor::Kind::kPosition:
-      break;
-  }
-  sensor["R"] = m.R;
-  if (m.sensor.kind() != Sensor::Kind::kPosition) sensor["min_range"] = m.sensor.min_range();
   j = json::object();
   j["dynamics"] = m.dynamics;
-  j["sensor"] = std::move(sensor);
+  j["sensor"] = api::detail::sensor_json(m);
 }
 
 void to_json(json& j, const Goal& g) {
@@ -73,11 +55,11 @@ void to_json(json& j, const Objective& o) {
     j["goal_state"] = o.goal_state;
     return;
   }
-  j["approximation"] = api::detail::approximation_wire_name(o.approximation);
+  j["approximation"] = approximation_name(o.approximation);
   j["ambiguity"] = o.ambiguity;
   j["control_precision"] = o.control_precision;
   j["wrap_angles"] = o.wrap_angles;
-  if (o.approximation == Approximation::kUT) j["ut"] = o.ut;
+  api::detail::write_rule_params(j, o.approximation, o.ut);
 }
 
 void to_json(json& j, const ControlBounds& b) {
@@ -161,50 +143,11 @@ ObsMat obs_covariance(const Field& f, int n, std::string_view what) {
   return covariance<ObsMat>(f, n, what, false);
 }
 
-const char* approximation_wire_name(Approximation a) {
-  switch (a) {
-    case Approximation::kET1:
-      return "ET1";
-    case Approximation::kET2:
-      return "ET2";
-    case Approximation::kUT:
-      return "UT";
-  }
-  return "ET2";
-}
-
-const char* sensor_type_name(Sensor::Kind k) {
-  switch (k) {
-    case Sensor::Kind::kRangeBearing:
-      return "range_bearing";
-    case Sensor::Kind::kRange:
-      return "range";
-    case Sensor::Kind::kBearing:
-      return "bearing";
-    case Sensor::Kind::kBeacons:
-      return "beacons";
-    case Sensor::Kind::kPosition:
-      return "position";
-  }
-  return "position";
-}
-
 const char* algorithm_wire_name(Algorithm a) {
-  switch (a) {
-    case Algorithm::kSLSQP:
-      return "LD_SLSQP";
-    case Algorithm::kLBFGS:
-      return "LD_LBFGS";
-    case Algorithm::kMMA:
-      return "LD_MMA";
-    case Algorithm::kCCSAQ:
-      return "LD_CCSAQ";
-    case Algorithm::kTNewton:
-      return "LD_TNEWTON";
-    case Algorithm::kVar2:
-      return "LD_VAR2";
+  for (const AlgorithmInfo& i : algorithms()) {
+    if (i.id == a) return i.wire_name;
   }
-  return "LD_SLSQP";
+  return "LD_LBFGS";
 }
 
 const char* sqrt_name(UtParams::Sqrt s) {
@@ -230,53 +173,27 @@ void core_failure(const Status& s, const std::string& path, std::string_view wha
   reject(codes::kInvalidValue, message, path);
 }
 
-Approximation parse_approximation(const Field& f) {
-  return f.choice<Approximation>(
-      {{"ET1", Approximation::kET1}, {"ET2", Approximation::kET2}, {"UT", Approximation::kUT}},
-      "approximation");
-}
-
-UtParams parse_ut(const Field& f, int dx) {
-  f.allow_only({"alpha", "beta", "kappa", "sqrt"}, "ut");
-  UtParams ut;
-  if (auto a = f.optional("alpha")) ut.alpha = a->positive();
-  if (auto b = f.optional("beta")) ut.beta = b->number();
-  if (auto k = f.optional("kappa")) {
-    ut.kappa = k->number();
-    if (!(dx + ut.kappa > 0)) {
-      k->fail(codes::kOutOfRange,
-              "kappa must exceed -D_x = " + std::to_string(-dx) +
-                  " so that the sigma-point scale alpha^2 (D_x + kappa) is positive");
-    }
-  }
-  if (auto s = f.optional("sqrt")) {
-    ut.sqrt = s->choice<UtParams::Sqrt>(
-        {{"symmetric", UtParams::Sqrt::kSymmetric}, {"cholesky", UtParams::Sqrt::kCholesky}},
-        "square root");
-  }
-  if (const Status st = ut.validate(dx); !st.ok()) core_failure(st, f.path(), "invalid ut");
-  return ut;
-}
-
 LinearDynamics parse_dynamics(const Field& f) {
   f.expect_object();
   LinearDynamics d;
   if (f.has("preset")) {
     f.allow_only({"preset", "dt", "sigma"}, "a dynamics preset");
-    f.required("preset").choice<int>({{"double_integrator_2d", 0}}, "dynamics preset");
-    double dt = 0.5;
-    Vec2 sigma(0.1, 0.1);
+    std::vector<std::string> names;
+    for (const DynamicsPreset& p : dynamics_presets()) names.push_back(p.name);
+    const DynamicsPreset& preset =
+        *find_dynamics_preset(choose(f.required("preset"), names, "dynamics preset"));
+    double dt = preset.default_dt;
+    std::vector<double> sigma(static_cast<std::size_t>(preset.axes), preset.default_sigma);
     if (auto t = f.optional("dt")) dt = t->positive();
     if (auto s = f.optional("sigma")) {
-      sigma = s->eigen<Vec2>();
-      for (int i = 0; i < 2; ++i) {
-        if (sigma(i) < 0) {
-          reject(codes::kOutOfRange, "sigma must not be negative",
-                 s->path_to(static_cast<std::size_t>(i)));
-        }
+      const auto es = s->elements(sigma.size(), sigma.size(),
+                                  std::to_string(preset.axes) + " noise scales (one per axis)");
+      for (std::size_t i = 0; i < es.size(); ++i) {
+        sigma[i] = es[i].number();
+        if (sigma[i] < 0) reject(codes::kOutOfRange, "sigma must not be negative", s->path_to(i));
       }
     }
-    d = double_integrator_2d(dt, sigma(0), sigma(1));
+    d = preset.build(dt, sigma);
   } else {
     f.allow_only({"A", "B", "Q"}, "dynamics (or give 'preset')");
     const Field fa = f.required("A");
@@ -296,53 +213,6 @@ LinearDynamics parse_dynamics(const Field& f) {
   if (const Status st = d.validate(); !st.ok()) core_failure(st, f.path(), "invalid dynamics");
   return d;
 }
-
-namespace {
-
-void parse_sensor(const Field& f, Model& model) {
-  f.expect_object();
-  const auto kind =
-      f.required("type").choice<Sensor::Kind>({{"range_bearing", Sensor::Kind::kRangeBearing},
-                                               {"range", Sensor::Kind::kRange},
-                                               {"bearing", Sensor::Kind::kBearing},
-                                               {"beacons", Sensor::Kind::kBeacons},
-                                               {"position", Sensor::Kind::kPosition}},
-                                              "sensor type");
-  switch (kind) {
-    case Sensor::Kind::kRangeBearing:
-    case Sensor::Kind::kRange:
-    case Sensor::Kind::kBearing: {
-      f.allow_only({"type", "station", "R", "min_range"}, "this sensor");
-      const Vec2 s = f.required("station").eigen<Vec2>();
-      model.sensor = kind == Sensor::Kind::kRangeBearing ? Sensor::range_bearing(s)
-                     : kind == Sensor::Kind::kRange      ? Sensor::range(s)
-                                                         : Sensor::bearing(s);
-      break;
-    }
-    case Sensor::Kind::kBeacons: {
-      f.allow_only({"type", "stations", "R", "min_range"}, "this sensor");
-      std::vector<Vec2> stations;
-      for (const Field& s : f.required("stations").elements(1, kMaxStations, "stations")) {
-        stations.push_back(s.eigen<Vec2>());
-      }
-      model.sensor = Sensor::beacons(stations);
-      break;
-    }
-    case Sensor::Kind::kPosition:
-      f.allow_only({"type", "R"}, "this sensor");
-      model.sensor = Sensor::position();
-      break;
-  }
-  if (auto r = f.optional("min_range")) model.sensor.set_min_range(r->positive());
-  if (const Status st = model.sensor.validate(); !st.ok()) {
-    core_failure(st, f.path(), "invalid sensor");
-  }
-  const int dy = model.sensor.dim();
-  model.R = obs_covariance(f.required("R"), dy,
-                           dims("D_y", dy) + " for a " + sensor_type_name(kind) + " sensor");
-}
-
-}  // namespace
 
 Model parse_model(const Field& f) {
   f.allow_only({"dynamics", "sensor"}, "model");
@@ -386,10 +256,13 @@ GoalWire parse_goal(const Field& f, const Model& model) {
 }
 
 std::optional<Objective> shorthand_objective(std::string_view name, int dx) {
-  if (name != "EFE1" && name != "EFE2" && name != "EFER" && name != "EFEU" && name != "MPC") {
-    return std::nullopt;
-  }
   return agent_objective(name, dx);
+}
+
+std::vector<std::string> agent_names() {
+  std::vector<std::string> names;
+  for (const AgentPreset& a : agent_presets()) names.push_back(a.name);
+  return names;
 }
 
 Objective parse_objective(const Field& f, const Model& model, const StateVec* goal_state) {
@@ -398,9 +271,7 @@ Objective parse_objective(const Field& f, const Model& model, const StateVec* go
   Objective o;
   if (!f.one_of("approximation", "agent")) {
     const Field fa = f.required("agent");
-    const auto name = fa.choice<std::string>(
-        {{"EFE1", "EFE1"}, {"EFE2", "EFE2"}, {"EFER", "EFER"}, {"EFEU", "EFEU"}, {"MPC", "MPC"}},
-        "agent");
+    const std::string name = choose(fa, agent_names(), "agent");
     const auto base = shorthand_objective(name, dx);
     if (!base) fa.fail(codes::kUnknownValue, "unknown agent '" + name + "'");
     o = *base;
@@ -418,30 +289,29 @@ Objective parse_objective(const Field& f, const Model& model, const StateVec* go
                "the MPC objective needs 'goal_state' (or a goal given as {state, cov})",
                f.path_to("goal_state"));
       }
-    } else if (o.approximation == Approximation::kUT) {
-      f.allow_only({"agent", "control_precision", "wrap_angles", "ut"}, "this objective");
     } else {
-      f.allow_only({"agent", "control_precision", "wrap_angles"}, "this objective");
+      std::vector<std::string_view> allowed = {"agent", "control_precision", "wrap_angles"};
+      const auto keys = rule_param_keys();
+      for (const std::string& k : keys) allowed.emplace_back(k);
+      f.allow_only(allowed, "this objective");
+      o.ut = read_rule_block(f, o.approximation, model);
     }
   } else {
     o.kind = Objective::Kind::kEfe;
     o.approximation = parse_approximation(f.required("approximation"));
-    if (o.approximation == Approximation::kUT) {
-      f.allow_only({"approximation", "ambiguity", "control_precision", "wrap_angles", "ut"},
-                   "objective");
-    } else {
-      f.allow_only({"approximation", "ambiguity", "control_precision", "wrap_angles"},
-                   "objective ('ut' applies to approximation UT only)");
-    }
+    std::vector<std::string_view> allowed = {"approximation", "ambiguity", "control_precision",
+                                             "wrap_angles"};
+    const auto keys = rule_param_keys();
+    for (const std::string& k : keys) allowed.emplace_back(k);
+    f.allow_only(allowed, "objective");
     o.ambiguity = true;
     o.control_precision = 1e-8;
     o.wrap_angles = true;
-    o.ut = UtParams{};
+    o.ut = read_rule_block(f, o.approximation, model);
     if (auto a = f.optional("ambiguity")) o.ambiguity = a->boolean();
   }
   if (auto c = f.optional("control_precision")) o.control_precision = c->positive();
   if (auto w = f.optional("wrap_angles")) o.wrap_angles = w->boolean();
-  if (auto u = f.optional("ut")) o.ut = parse_ut(*u, dx);
   if (const Status st = o.validate(model); !st.ok()) {
     core_failure(st, f.path(), "invalid objective");
   }
@@ -478,13 +348,12 @@ SolverOptions parse_solver(const Field& f) {
         a->choice<Strategy>({{"auto", Strategy::kAuto}, {"single", Strategy::kSingle}}, "strategy");
   }
   if (auto a = f.optional("algorithm")) {
-    s.algorithm = a->choice<Algorithm>({{"LD_SLSQP", Algorithm::kSLSQP},
-                                        {"LD_LBFGS", Algorithm::kLBFGS},
-                                        {"LD_MMA", Algorithm::kMMA},
-                                        {"LD_CCSAQ", Algorithm::kCCSAQ},
-                                        {"LD_TNEWTON", Algorithm::kTNewton},
-                                        {"LD_VAR2", Algorithm::kVar2}},
-                                       "algorithm");
+    std::vector<std::string> names;
+    for (const AlgorithmInfo& i : algorithms()) names.emplace_back(i.wire_name);
+    const std::string name = choose(*a, names, "algorithm");
+    for (const AlgorithmInfo& i : algorithms()) {
+      if (name == i.wire_name) s.algorithm = i.id;
+    }
   }
   if (auto m = f.optional("max_evaluations")) {
     s.max_evaluations = static_cast<int>(m->integer(1, kMaxSolverEvaluations));

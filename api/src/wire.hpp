@@ -8,6 +8,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "efeplan/api/api.hpp"
 #include "efeplan/efe.hpp"
@@ -15,6 +16,7 @@
 #include "efeplan/landscape.hpp"
 #include "efeplan/planner.hpp"
 #include "field.hpp"
+#include "plugins.hpp"
 
 namespace efeplan {
 
@@ -32,14 +34,10 @@ void to_json(nlohmann::json& j, const SolverOptions& s);
 
 namespace efeplan::api::detail {
 
-const char* approximation_wire_name(Approximation a);  // "ET1", "ET2", "UT"
-const char* sensor_type_name(Sensor::Kind k);          // "range_bearing", ...
 const char* sqrt_name(UtParams::Sqrt s);               // "symmetric", "cholesky"
 // The API's algorithm names (LD_TNEWTON for NLopt's LD_TNEWTON_PRECOND_RESTART).
 const char* algorithm_wire_name(Algorithm a);
 
-Approximation parse_approximation(const Field& f);
-UtParams parse_ut(const Field& f, int dx);
 LinearDynamics parse_dynamics(const Field& f);
 Model parse_model(const Field& f);
 // N(mean, cov) over the model's state: mean D_x, cov D_x x D_x SPD.
@@ -56,6 +54,8 @@ GoalWire parse_goal(const Field& f, const Model& model);
 Objective parse_objective(const Field& f, const Model& model, const StateVec* goal_state);
 // The objective of an agent shorthand name ("EFE2"), or nullopt.
 std::optional<Objective> shorthand_objective(std::string_view name, int dx);
+// The agent names, from the planner's table.
+std::vector<std::string> agent_names();
 
 ControlBounds parse_bounds(const Field& f, int du);
 SolverOptions parse_solver(const Field& f);

@@ -32,31 +32,61 @@ Status Objective::validate(const Model& model) const {
     }
     return Status::Ok();
   }
-  if (approximation == Approximation::kUT) return ut.validate(dx);
-  return Status::Ok();
+  const ApproximationType* type = approximation.type();
+  if (type == nullptr || type->rule == nullptr) {
+    return Status::Error(Code::kInvalidArgument,
+                         "unknown approximation '" + std::string(approximation.name()) + "'",
+                         "approximation");
+  }
+  return type->rule->validate(ut, model.sensor, dx);
+}
+
+const std::vector<AgentPreset>& agent_presets() {
+  static const std::vector<AgentPreset> agents = {
+      {"EFE1", "EFE with the first-order Taylor approximation (ET1) and ambiguity",
+       [](int) {
+         Objective o;
+         o.approximation = Approximation::kET1;
+         return o;
+       }},
+      {"EFE2", "EFE with the second-order Taylor approximation (ET2) and ambiguity",
+       [](int) {
+         Objective o;
+         o.approximation = Approximation::kET2;
+         return o;
+       }},
+      {"EFER", "EFE with ET2, risk only (no ambiguity term)",
+       [](int) {
+         Objective o;
+         o.approximation = Approximation::kET2;
+         o.ambiguity = false;
+         return o;
+       }},
+      {"EFEU", "EFE with the unscented transform (UT) and ambiguity",
+       [](int) {
+         Objective o;
+         o.approximation = Approximation::kUT;
+         return o;
+       }},
+      {"MPC", "the quadratic-cost MPC baseline of Section 2 (cost diag(1, 1, 0, ...) on the mean)",
+       [](int dx) {
+         Objective o;
+         o.kind = Objective::Kind::kMpc;
+         o.ambiguity = false;
+         o.cost_matrix = StateMat::Zero(dx, dx);
+         o.cost_matrix(0, 0) = o.cost_matrix(1, 1) = 1.0;
+         o.goal_state = StateVec::Zero(dx);
+         return o;
+       }},
+  };
+  return agents;
 }
 
 std::optional<Objective> agent_objective(std::string_view name, int state_dim) {
-  Objective o;
-  if (name == "EFE1") {
-    o.approximation = Approximation::kET1;
-  } else if (name == "EFE2") {
-    o.approximation = Approximation::kET2;
-  } else if (name == "EFER") {
-    o.approximation = Approximation::kET2;
-    o.ambiguity = false;
-  } else if (name == "EFEU") {
-    o.approximation = Approximation::kUT;
-  } else if (name == "MPC") {
-    o.kind = Objective::Kind::kMpc;
-    o.ambiguity = false;
-    o.cost_matrix = StateMat::Zero(state_dim, state_dim);
-    o.cost_matrix(0, 0) = o.cost_matrix(1, 1) = 1.0;
-    o.goal_state = StateVec::Zero(state_dim);
-  } else {
-    return std::nullopt;
+  for (const AgentPreset& a : agent_presets()) {
+    if (a.name == name) return a.make(state_dim);
   }
-  return o;
+  return std::nullopt;
 }
 
 StepCost::StepCost(const Model& model, const Goal& goal, const Objective& objective)
@@ -93,7 +123,7 @@ StepCost::StepCost(const Model& model, const Goal& goal, const Objective& object
 
 Status StepCost::context(const StateMat& S, CovarianceContext& ctx) const {
   if (objective_.kind == Objective::Kind::kMpc) return Status::Ok();
-  return make_covariance_context(S, objective_.approximation, objective_.ut, ctx);
+  return make_covariance_context(model_.sensor, S, objective_.approximation, objective_.ut, ctx);
 }
 
 double StepCost::control_cost(double squared_norm) const {
@@ -120,9 +150,10 @@ Status StepCost::terms(const StateVec& m, const CovarianceContext& ctx, double& 
     if (gradient) *grad_m = 2.0 * Cd;
     return Status::Ok();
   }
-  const Vec2 p = m.head<2>();
+  ReadVec z;
+  model_.sensor.gather(m, z);
   Status st = observation_moments(model_.sensor, model_.R, objective_.approximation,
-                                  objective_.ut, p, ctx, gradient, mom);
+                                  objective_.ut, z, ctx, gradient, mom);
   if (!st.ok()) return st;
   Eigen::LLT<ObsMat> lsig(dy_);
   if (!checked_llt(mom.Sigma, lsig)) {
@@ -173,11 +204,11 @@ Status StepCost::terms(const StateVec& m, const CovarianceContext& ctx, double& 
     ObsMat Cinv;
     if (objective_.ambiguity) Cinv = lc.solve(ObsMat::Identity(dy_, dy_));
     grad_m->setZero(dx_);
-    for (int k = 0; k < 2; ++k) {
+    for (int k = 0; k < model_.sensor.num_reads(); ++k) {
       const auto sk = static_cast<size_t>(k);
       double g = W.cwiseProduct(mom.dSigma[sk]).sum() + ge.dot(mom.dmu[sk]);
       if (objective_.ambiguity) g += 0.5 * Cinv.cwiseProduct(mom.dC[sk]).sum();
-      (*grad_m)(k) = g;
+      (*grad_m)(model_.sensor.read_index(k)) += g;
     }
   }
   return Status::Ok();
@@ -284,10 +315,11 @@ Status EfeEvaluator::breakdown(const double* u, EfeBreakdown& out) {
       // leaves the observation prediction empty instead of failing.
       ObsMoments mom;
       CovarianceContext ctx;
-      st = make_covariance_context(sb.state.cov, Approximation::kET1, UtParams{}, ctx);
+      st = make_covariance_context(sensor_, sb.state.cov, Approximation::kET1, UtParams{}, ctx);
+      ReadVec z;
+      sensor_.gather(m, z);
       if (st.ok()) {
-        st = observation_moments(sensor_, R_, Approximation::kET1, UtParams{}, m.head<2>(), ctx,
-                                 false, mom);
+        st = observation_moments(sensor_, R_, Approximation::kET1, UtParams{}, z, ctx, false, mom);
       }
       if (st.ok()) {
         sb.obs_mean = mom.mu;

@@ -2,7 +2,6 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
-#include <complex>
 #include <limits>
 #include <string>
 
@@ -14,59 +13,6 @@ namespace {
 
 std::string dims(Eigen::Index r, Eigen::Index c) {
   return std::to_string(r) + "x" + std::to_string(c);
-}
-
-// Range and bearing of d = p - s and their derivatives up to `order`, written
-// into rows i (range) and j (bearing) of out; either index may be -1.
-void range_bearing_rows(const Vec2& d, int order, int i, int j, Sensor::Derivatives& out) {
-  const double r2 = d.squaredNorm();
-  const double r = std::sqrt(r2);
-  if (i >= 0) out.y(i) = r;
-  // atan2 gives -pi for d = (-x, -0.0); bearings are in (-pi, pi].
-  if (j >= 0) out.y(j) = wrap_angle(std::atan2(d.y(), d.x()));
-  if (order < 1) return;
-  const Vec2 n = d / r;
-  if (i >= 0) out.J.row(i) = n.transpose();
-  // Bearing: theta = Im log z, z = d1 + i d2, so
-  // d^a_1 d^b_2 theta = Im((-1)^(k-1) (k-1)! i^b / z^k), k = a + b.
-  const std::complex<double> z(d.x(), d.y());
-  const std::complex<double> iz = 1.0 / z;
-  const std::complex<double> I(0.0, 1.0);
-  if (j >= 0) out.J.row(j) << iz.imag(), (I * iz).imag();
-  if (order < 2) return;
-  if (i >= 0) out.H[static_cast<size_t>(i)] = (Mat2::Identity() - n * n.transpose()) / r;
-  const std::complex<double> iz2 = iz * iz;
-  if (j >= 0) {
-    Mat2& H = out.H[static_cast<size_t>(j)];
-    H(0, 0) = (-iz2).imag();
-    H(0, 1) = H(1, 0) = (-I * iz2).imag();
-    H(1, 1) = (iz2).imag();  // -i^2 = 1
-  }
-  if (order < 3) return;
-  if (i >= 0) {
-    // d^3 r / dp_k dp_l dp_m = (3 n_k n_l n_m - d_kl n_m - d_km n_l - d_lm n_k) / r^2
-    for (int k = 0; k < 2; ++k) {
-      Mat2& T = out.T[static_cast<size_t>(i)][static_cast<size_t>(k)];
-      for (int l = 0; l < 2; ++l) {
-        for (int m = 0; m < 2; ++m) {
-          T(l, m) = (3.0 * n(k) * n(l) * n(m) - (k == l ? n(m) : 0.0) - (k == m ? n(l) : 0.0) -
-                     (l == m ? n(k) : 0.0)) /
-                    r2;
-        }
-      }
-    }
-  }
-  if (j >= 0) {
-    const std::complex<double> c3 = 2.0 * iz2 * iz;  // 2 / z^3
-    // number of d2 derivatives b: factor i^b
-    const std::complex<double> ib[4] = {1.0, I, -1.0, -I};
-    for (int k = 0; k < 2; ++k) {
-      Mat2& T = out.T[static_cast<size_t>(j)][static_cast<size_t>(k)];
-      for (int l = 0; l < 2; ++l) {
-        for (int m = 0; m < 2; ++m) T(l, m) = (c3 * ib[k + l + m]).imag();
-      }
-    }
-  }
 }
 
 }  // namespace
@@ -99,159 +45,63 @@ Status LinearDynamics::validate() const {
   return Status::Ok();
 }
 
-LinearDynamics double_integrator_2d(double dt, double sigma1, double sigma2) {
+namespace {
+
+// Eq. (3) with `n` axes: state [x_1..x_n, v_1..v_n], control [u_1..u_n].
+LinearDynamics double_integrator(double dt, const double* sigma, int n) {
   LinearDynamics d;
-  d.A = StateMat::Identity(4, 4);
-  d.A(0, 2) = dt;
-  d.A(1, 3) = dt;
-  d.B = InputMat::Zero(4, 2);
-  d.B(2, 0) = dt;
-  d.B(3, 1) = dt;
-  d.Q = StateMat::Zero(4, 4);
-  const double s[2] = {sigma1 * sigma1, sigma2 * sigma2};
-  for (int i = 0; i < 2; ++i) {
-    d.Q(i, i) = s[i] * dt * dt * dt / 3.0;
-    d.Q(i, i + 2) = d.Q(i + 2, i) = s[i] * dt * dt / 2.0;
-    d.Q(i + 2, i + 2) = s[i] * dt;
+  d.A = StateMat::Identity(2 * n, 2 * n);
+  d.B = InputMat::Zero(2 * n, n);
+  d.Q = StateMat::Zero(2 * n, 2 * n);
+  for (int i = 0; i < n; ++i) {
+    d.A(i, i + n) = dt;
+    d.B(i + n, i) = dt;
+    const double s = sigma[i] * sigma[i];
+    d.Q(i, i) = s * dt * dt * dt / 3.0;
+    d.Q(i, i + n) = d.Q(i + n, i) = s * dt * dt / 2.0;
+    d.Q(i + n, i + n) = s * dt;
+    d.layout.position.push_back(i);
+    d.layout.velocity.push_back(i + n);
   }
   return d;
 }
 
-Sensor::Sensor(Kind kind, int dim, int num_stations, unsigned angle_mask)
-    : kind_(kind), dim_(dim), num_stations_(num_stations), angle_mask_(angle_mask) {}
+}  // namespace
 
-Sensor Sensor::range_bearing(const Vec2& station) {
-  Sensor s(Kind::kRangeBearing, 2, 1, 0b10U);
-  s.stations_[0] = station;
-  return s;
-}
-Sensor Sensor::range(const Vec2& station) {
-  Sensor s(Kind::kRange, 1, 1, 0U);
-  s.stations_[0] = station;
-  return s;
-}
-Sensor Sensor::bearing(const Vec2& station) {
-  Sensor s(Kind::kBearing, 1, 1, 0b1U);
-  s.stations_[0] = station;
-  return s;
-}
-Sensor Sensor::beacons(const std::vector<Vec2>& stations) {
-  const int n = static_cast<int>(std::min<size_t>(stations.size(), kMaxStations + 1));
-  unsigned mask = 0;
-  for (int i = 0; i < std::min(n, kMaxStations); ++i) mask |= 1U << (2 * i + 1);
-  Sensor s(Kind::kBeacons, 2 * std::min(n, kMaxStations), n, mask);
-  for (int i = 0; i < std::min(n, kMaxStations); ++i) s.stations_[static_cast<size_t>(i)] = stations[static_cast<size_t>(i)];
-  return s;
-}
-Sensor Sensor::position() { return {Kind::kPosition, 2, 0, 0U}; }
-
-const char* Sensor::kind_name() const {
-  switch (kind_) {
-    case Kind::kRangeBearing: return "range_bearing";
-    case Kind::kRange: return "range";
-    case Kind::kBearing: return "bearing";
-    case Kind::kBeacons: return "beacons";
-    case Kind::kPosition: return "position";
-  }
-  return "unknown";
+LinearDynamics double_integrator_2d(double dt, double sigma1, double sigma2) {
+  const double s[2] = {sigma1, sigma2};
+  return double_integrator(dt, s, 2);
 }
 
-Status Sensor::validate() const {
-  if (num_stations_ > kMaxStations) {
-    return Status::Error(Code::kInvalidArgument,
-                         "at most " + std::to_string(kMaxStations) + " stations");
-  }
-  if (kind_ == Kind::kBeacons && num_stations_ < 1) {
-    return Status::Error(Code::kInvalidArgument, "beacons need at least one station");
-  }
-  for (int i = 0; i < num_stations_; ++i) {
-    if (!stations_[static_cast<size_t>(i)].allFinite()) {
-      return Status::Error(Code::kInvalidArgument, "station positions must be finite");
-    }
-  }
-  if (!(min_range_ > 0.0) || !std::isfinite(min_range_)) {
-    return Status::Error(Code::kInvalidArgument, "min_range must be positive and finite");
-  }
-  return Status::Ok();
+LinearDynamics double_integrator_3d(double dt, const Eigen::Vector3d& sigma) {
+  return double_integrator(dt, sigma.data(), 3);
 }
 
-double Sensor::nearest_station_distance(const Vec2& p) const {
-  double best = std::numeric_limits<double>::infinity();
-  for (int i = 0; i < num_stations_ && i < kMaxStations; ++i) {
-    best = std::min(best, (p - stations_[static_cast<size_t>(i)]).norm());
-  }
-  return best;
+const std::vector<DynamicsPreset>& dynamics_presets() {
+  static const std::vector<DynamicsPreset> presets = {
+      {"double_integrator_2d",
+       "planar double integrator, Eq. (3): state [x1, x2, v1, v2], control [u1, u2] "
+       "(accelerations)",
+       2, 0.5, 0.1,
+       [](double dt, const std::vector<double>& s) { return double_integrator(dt, s.data(), 2); }},
+      {"double_integrator_3d",
+       "3-D double integrator: state [x1, x2, x3, v1, v2, v3], control [u1, u2, u3]", 3, 0.5, 0.1,
+       [](double dt, const std::vector<double>& s) { return double_integrator(dt, s.data(), 3); }},
+  };
+  return presets;
 }
 
-Status Sensor::evaluate(const Vec2& p, int order, Derivatives& out) const {
-  out.y.resize(dim_);
-  if (order >= 1) out.J.resize(dim_, 2);
-  if (!p.allFinite()) return Status::Error(Code::kNonFinite, "position is not finite");
-  if (kind_ == Kind::kPosition) {
-    out.y = p;  // finite: p was checked above
-    if (order >= 1) out.J.setIdentity();
-    for (int i = 0; i < 2; ++i) {
-      if (order >= 2) out.H[static_cast<size_t>(i)].setZero();
-      if (order >= 3) {
-        out.T[static_cast<size_t>(i)][0].setZero();
-        out.T[static_cast<size_t>(i)][1].setZero();
-      }
-    }
-    return Status::Ok();
+const DynamicsPreset* find_dynamics_preset(std::string_view name) {
+  for (const DynamicsPreset& p : dynamics_presets()) {
+    if (p.name == name) return &p;
   }
-  for (int s = 0; s < std::min(num_stations_, kMaxStations); ++s) {
-    const Vec2 d = p - stations_[static_cast<size_t>(s)];
-    if (!(d.norm() >= min_range_)) {
-      return Status::Error(Code::kSingularSensor,
-                           "position is within min_range of station " + std::to_string(s) +
-                               ": range and bearing derivatives are not defined there");
-    }
-    switch (kind_) {
-      case Kind::kRangeBearing: range_bearing_rows(d, order, 0, 1, out); break;
-      case Kind::kRange: range_bearing_rows(d, order, 0, -1, out); break;
-      case Kind::kBearing: range_bearing_rows(d, order, -1, 0, out); break;
-      case Kind::kBeacons: range_bearing_rows(d, order, 2 * s, 2 * s + 1, out); break;
-      case Kind::kPosition: break;
-    }
-  }
-  if (!out.y.allFinite() || (order >= 1 && !out.J.allFinite())) {
-    return Status::Error(Code::kNonFinite, "sensor value is not finite at this position");
-  }
-  return Status::Ok();
-}
-
-Status Sensor::value(const StateVec& x, ObsVec& y) const {
-  if (x.size() < 2) return Status::Error(Code::kInvalidArgument, "state needs a position");
-  Derivatives d;
-  Status st = evaluate(x.head<2>(), 0, d);
-  if (st.ok()) y = d.y;
-  return st;
-}
-
-Status Sensor::jacobian(const StateVec& x, ObsStateMat& J) const {
-  if (x.size() < 2) return Status::Error(Code::kInvalidArgument, "state needs a position");
-  Derivatives d;
-  Status st = evaluate(x.head<2>(), 1, d);
-  if (!st.ok()) return st;
-  J = ObsStateMat::Zero(dim_, x.size());
-  J.leftCols<2>() = d.J;
-  return st;
-}
-
-Status Sensor::hessians(const StateVec& x, std::vector<StateMat>& H) const {
-  if (x.size() < 2) return Status::Error(Code::kInvalidArgument, "state needs a position");
-  Derivatives d;
-  Status st = evaluate(x.head<2>(), 2, d);
-  if (!st.ok()) return st;
-  H.assign(static_cast<size_t>(dim_), StateMat::Zero(x.size(), x.size()));
-  for (int i = 0; i < dim_; ++i) H[static_cast<size_t>(i)].topLeftCorner<2, 2>() = d.H[static_cast<size_t>(i)];
-  return st;
+  return nullptr;
 }
 
 Status Model::validate() const {
   Status st = dynamics.validate();
   if (!st.ok()) return st;
-  st = sensor.validate();
+  st = sensor.validate(dynamics.state_dim());
   if (!st.ok()) return st;
   const int dy = sensor.dim();
   if (R.rows() != dy || R.cols() != dy) {

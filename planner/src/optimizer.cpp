@@ -23,6 +23,19 @@ const char* algorithm_name(Algorithm a) {
   return "unknown";
 }
 
+const std::vector<AlgorithmInfo>& algorithms() {
+  static const std::vector<AlgorithmInfo> table = {
+      {Algorithm::kLBFGS, "LD_LBFGS", "limited-memory BFGS with bound constraints (the default)"},
+      {Algorithm::kSLSQP, "LD_SLSQP", "sequential least-squares quadratic programming"},
+      {Algorithm::kMMA, "LD_MMA", "method of moving asymptotes"},
+      {Algorithm::kCCSAQ, "LD_CCSAQ", "conservative convex separable quadratic approximations"},
+      {Algorithm::kTNewton, "LD_TNEWTON",
+       "preconditioned truncated Newton with restarts (NLopt's LD_TNEWTON_PRECOND_RESTART)"},
+      {Algorithm::kVar2, "LD_VAR2", "shifted limited-memory variable metric, rank 2"},
+  };
+  return table;
+}
+
 bool parse_algorithm(const std::string& name, Algorithm& out) {
   for (Algorithm a : {Algorithm::kSLSQP, Algorithm::kLBFGS, Algorithm::kMMA, Algorithm::kCCSAQ,
                       Algorithm::kTNewton, Algorithm::kVar2}) {

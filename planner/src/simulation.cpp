@@ -203,7 +203,9 @@ AgentSummary summarize(const Scenario& scenario, const std::string& name,
   double evals = 0;
   int lost = 0, nplans = 0;
   const int rows = scenario.steps + 1;
-  Eigen::MatrixXd sum_t = Eigen::MatrixXd::Zero(rows, 2), sq_t = sum_t, sum_e = sum_t, sq_e = sum_t;
+  // Positions are the sensor's position components (2-D or 3-D).
+  const int pd = static_cast<int>(sensor.position_indices().size());
+  Eigen::MatrixXd sum_t = Eigen::MatrixXd::Zero(rows, pd), sq_t = sum_t, sum_e = sum_t, sq_e = sum_t;
   int complete = 0;
   for (const Trial& tr : trials) {
     for (size_t k = 0; k < tr.plan_ms.size(); ++k) {
@@ -224,8 +226,8 @@ AgentSummary summarize(const Scenario& scenario, const std::string& name,
     double err_sum = 0.0;
     bool is_lost = false;
     for (int k = 0; k < rows; ++k) {
-      const Vec2 p = tr.true_states[static_cast<size_t>(k)].head<2>();
-      const Vec2 q = tr.estimates[static_cast<size_t>(k)].mean.head<2>();
+      const PointVec p = sensor.position_of(tr.true_states[static_cast<size_t>(k)]);
+      const PointVec q = sensor.position_of(tr.estimates[static_cast<size_t>(k)].mean);
       if (s.has_stations) mind = std::min(mind, sensor.nearest_station_distance(p));
       if (k > 0) {
         const double err = (p - q).norm();
@@ -238,7 +240,9 @@ AgentSummary summarize(const Scenario& scenario, const std::string& name,
       sq_e.row(k) += q.cwiseAbs2().transpose();
     }
     if (is_lost) ++lost;
-    finals.push_back((tr.true_states.back().head<2>() - scenario.goal_position).norm());
+    const PointVec pf = sensor.position_of(tr.true_states.back());
+    const Eigen::Index gd = std::min(pf.size(), scenario.goal_position.size());
+    finals.push_back((pf.head(gd) - scenario.goal_position.head(gd)).norm());
     mins.push_back(s.has_stations ? mind : 0.0);
     errs.push_back(err_sum / scenario.steps);
   }
@@ -250,7 +254,7 @@ AgentSummary summarize(const Scenario& scenario, const std::string& name,
   s.plan_ms_p90 = quantile(plan_ms, 0.9);
   s.plan_ms_max = plan_ms.empty() ? 0.0 : *std::max_element(plan_ms.begin(), plan_ms.end());
   s.evaluations_mean = nplans > 0 ? evals / nplans : 0.0;
-  s.true_mean = s.true_se = s.estimate_mean = s.estimate_se = Eigen::MatrixXd::Zero(rows, 2);
+  s.true_mean = s.true_se = s.estimate_mean = s.estimate_se = Eigen::MatrixXd::Zero(rows, pd);
   if (complete > 0) {
     const double n = complete;
     s.true_mean = sum_t / n;
@@ -279,10 +283,12 @@ Status run_monte_carlo(const Scenario& scenario, const std::vector<Agent>& agent
   for (const Agent& a : agents) {
     st = a.objective.validate(scenario.model);
     if (!st.ok()) return Status::Error(st.code, "agent " + a.name + ": " + st.message);
-    if (a.filter == Approximation::kUT) {
-      st = a.filter_ut.validate(scenario.model.state_dim());
-      if (!st.ok()) return Status::Error(st.code, "agent " + a.name + ": " + st.message);
+    const ApproximationType* ft = a.filter.type();
+    if (ft == nullptr || ft->rule == nullptr) {
+      return Status::Error(Code::kInvalidArgument, "agent " + a.name + ": unknown filter");
     }
+    st = ft->rule->validate(a.filter_ut, scenario.model.sensor, scenario.model.state_dim());
+    if (!st.ok()) return Status::Error(st.code, "agent " + a.name + ": " + st.message);
   }
   const int A = static_cast<int>(agents.size());
   const int R = options.repetitions;

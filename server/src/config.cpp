@@ -118,6 +118,10 @@ const std::vector<Option>& options() {
       {"max-grid", "EFEPLAN_MAX_GRID", Kind::kInt, 1, 10000,
        "landscape points per axis (default 250)",
        [](Config& c, const std::string&, long long v) { c.max_grid = static_cast<int>(v); }},
+      {"max-moment-samples", "EFEPLAN_MAX_MOMENT_SAMPLES", Kind::kSize, 100, 1LL << 32,
+       "Monte Carlo samples of one /v1/moments reference; an error map may draw ten times "
+       "as many in all (default 2000000)",
+       [](Config& c, const std::string&, long long v) { c.max_moment_samples = v; }},
       {"max-steps", "EFEPLAN_MAX_STEPS", Kind::kInt, 1, 1000000,
        "steps of a run or a filter request (default 500)",
        [](Config& c, const std::string&, long long v) { c.max_steps = static_cast<int>(v); }},
@@ -306,6 +310,7 @@ std::string describe(const Config& c) {
       << "  max-repetitions " << c.max_repetitions << "\n"
       << "  max-grid        " << c.max_grid << "\n"
       << "  max-steps       " << c.max_steps << "\n"
+      << "  max-moment-samples " << c.max_moment_samples << "\n"
       << "  max-body        " << c.max_body << "\n"
       << "  max-run-cost    " << c.max_run_cost << "\n"
       << "  max-run-values  " << c.max_run_values << "\n"

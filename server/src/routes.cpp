@@ -25,6 +25,7 @@ api::Limits limits_from(const Config& c) {
   l.max_horizon = c.max_horizon;
   l.max_repetitions = c.max_repetitions;
   l.max_grid = c.max_grid;
+  l.max_moment_samples = c.max_moment_samples;
   l.max_steps = c.max_steps;
   l.max_body = c.max_body;
   l.max_run_cost = c.max_run_cost;
@@ -444,6 +445,8 @@ const std::vector<Route>& route_table() {
       {"POST", "/v1/efe", true, Auth::kKey, &Routes::efe},
       {"POST", "/v1/plan", true, Auth::kKey, &Routes::plan},
       {"POST", "/v1/landscape", true, Auth::kKey, &Routes::landscape},
+      {"POST", "/v1/moments", true, Auth::kKey, &Routes::moments},
+      {"GET", "/v1/capabilities", false, Auth::kKey, &Routes::capabilities},
       {"POST", "/v1/runs", true, Auth::kKey, &Routes::submit_run},
       {"GET", "/v1/runs", false, Auth::kKey, &Routes::list_runs},
       {"GET", "/v1/runs/{id}", false, Auth::kKey, &Routes::get_run},
@@ -555,6 +558,20 @@ void Routes::plan(const Request&, Response& res, const std::string& body, const 
 void Routes::landscape(const Request&, Response& res, const std::string& body,
                        const Params&) const {
   compute("/v1/landscape", &api::landscape, false, body, res);
+}
+
+void Routes::moments(const Request&, Response& res, const std::string& body,
+                     const Params&) const {
+  compute("/v1/moments", &api::moments, false, body, res);
+}
+
+void Routes::capabilities(const Request&, Response& res, const std::string&,
+                          const Params&) const {
+  // The registries do not change while the server runs: built once.
+  static const std::string text = api::dump(api::capabilities());
+  res.status = 200;
+  res.set_content(text, "application/json");
+  compress_answer(res);
 }
 
 void Routes::submit_run(const Request&, Response& res, const std::string& body,

@@ -21,7 +21,7 @@ TEST(Runs, Kouw2024PresetIsTheCorePreset) {
   EXPECT_EQ(s.model.dynamics.B, p.model.dynamics.B);
   EXPECT_EQ(s.model.dynamics.Q, p.model.dynamics.Q);
   EXPECT_EQ(s.model.R, p.model.R);
-  EXPECT_EQ(s.model.sensor.kind(), p.model.sensor.kind());
+  EXPECT_STREQ(s.model.sensor.kind_name(), p.model.sensor.kind_name());
   EXPECT_EQ(s.model.sensor.station(0), p.model.sensor.station(0));
   EXPECT_EQ(s.initial_state, p.initial_state);
   EXPECT_EQ(s.initial_belief.mean, p.initial_belief.mean);

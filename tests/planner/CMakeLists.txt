@@ -15,6 +15,8 @@ set(EFEPLAN_PLANNER_TESTS
   simulation
   landscape
   strategy
+  plugins
+  moments
 )
 foreach(name IN LISTS EFEPLAN_PLANNER_TESTS)
   set(target efeplan-test-planner-${name})
@@ -25,6 +27,25 @@ foreach(name IN LISTS EFEPLAN_PLANNER_TESTS)
     DISCOVERY_MODE PRE_TEST
     PROPERTIES LABELS "planner" TIMEOUT 300)
 endforeach()
+# Each sensor's and each approximation's own test, next to the generic ones
+# of plugins_test.cpp: tests/planner/sensors/NAME_test.cpp and
+# tests/planner/approximations/NAME_test.cpp, found by name.
+file(GLOB EFEPLAN_PLUGIN_TESTS CONFIGURE_DEPENDS
+     ${CMAKE_CURRENT_SOURCE_DIR}/sensors/*_test.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/approximations/*_test.cpp)
+foreach(file IN LISTS EFEPLAN_PLUGIN_TESTS)
+  get_filename_component(stem ${file} NAME_WE)
+  get_filename_component(dir ${file} DIRECTORY)
+  get_filename_component(kind ${dir} NAME)
+  set(target efeplan-test-planner-${kind}-${stem})
+  add_executable(${target} ${file})
+  target_link_libraries(${target} PRIVATE efeplan::planner GTest::gtest_main efeplan::warnings)
+  gtest_discover_tests(${target}
+    TEST_PREFIX "planner.${kind}.${stem}."
+    DISCOVERY_MODE PRE_TEST
+    PROPERTIES LABELS "planner" TIMEOUT 300)
+endforeach()
+
 # The strategy test runs the planning-quality benchmark's problems.
 target_include_directories(efeplan-test-planner-strategy PRIVATE ${PROJECT_SOURCE_DIR}/bench/plan_quality)
 

@@ -610,7 +610,7 @@ TEST(ObservationMoments, ValuesMatchTheJointAndDerivativesMatchCentralDifference
         }
         const Mat R = random_spd(dy, 1e-6, 1e-3, rng);
         efeplan::CovarianceContext ctx;
-        ASSERT_TRUE(efeplan::make_covariance_context(sm(S), a, ut, ctx).ok());
+        ASSERT_TRUE(efeplan::make_covariance_context(sensor, sm(S), a, ut, ctx).ok());
         const Vec2 p = m.head<2>();
         efeplan::ObsMoments mom;
         ASSERT_TRUE(efeplan::observation_moments(sensor, om(R), a, ut, p, ctx, true, mom).ok());
@@ -632,14 +632,13 @@ TEST(ObservationMoments, ValuesMatchTheJointAndDerivativesMatchCentralDifference
         EXPECT_LE((Mat(mom.C) - rj.C).norm(), 1e-9 * rj.C.norm() + lr.cov + 20 * rj.rounding)
             << where;
         if (a == Approximation::kUT) {
-          // ut_diff columns: g(m + sqrt(c) L_k) - g(m - sqrt(c) L_k), from the same root.
+          // The sigma points' offsets sqrt(c) L_k in the position, from the same root.
           const Mat L = ctx.L;
           EXPECT_LE((L * L.transpose() - S).norm(), 1e-12 * S.norm());
           const double sc = std::sqrt(ut.alpha * ut.alpha * (dx + ut.kappa));
           for (int k = 0; k < dx; ++k) {
             const Vec2 o = sc * L.col(k).head<2>();
-            const Vec dk = obs_diff(ref.g(Vec2(p + o)), ref.g(Vec2(p - o)), angle);
-            EXPECT_LE((Vec(mom.ut_diff.col(k)) - dk).norm(), 1e-12 * std::max(1.0, dk.norm()))
+            EXPECT_LE((Vec(ctx.offsets.col(k)) - Vec(o)).norm(), 1e-15 * std::max(1.0, o.norm()))
                 << where;
           }
         }
@@ -728,10 +727,10 @@ TEST(Unscented, MatrixSquareRootsAndCovarianceContext) {
     for (auto sq : {UtParams::Sqrt::kSymmetric, UtParams::Sqrt::kCholesky}) {
       const UtParams ut = ut_params(0.7, sq, 2.0, 1.0);
       efeplan::CovarianceContext ctx;
-      ASSERT_TRUE(efeplan::make_covariance_context(sm(S), Approximation::kUT, ut, ctx).ok());
+      ASSERT_TRUE(efeplan::make_covariance_context(Sensor::range_bearing(Vec2::Zero()), sm(S), Approximation::kUT, ut, ctx).ok());
       EXPECT_EQ(ctx.dx, dx);
       EXPECT_NEAR(ctx.c, 0.49 * (dx + 1.0), 1e-14);
-      EXPECT_EQ((Mat(ctx.Spp) - S.topLeftCorner(2, 2)).norm(), 0.0);
+      EXPECT_EQ((Mat(ctx.Sss) - S.topLeftCorner(2, 2)).norm(), 0.0);
       const Mat Lx = sq == UtParams::Sqrt::kSymmetric ? Ls : Lc;
       EXPECT_LE((Mat(ctx.offsets) - std::sqrt(ctx.c) * Lx.topRows(2)).norm(), 1e-12);
     }
@@ -743,7 +742,7 @@ TEST(Unscented, MatrixSquareRootsAndCovarianceContext) {
   EXPECT_FALSE(efeplan::matrix_sqrt(sm(bad), UtParams::Sqrt::kSymmetric, L).ok());
   EXPECT_FALSE(efeplan::matrix_sqrt(sm(bad), UtParams::Sqrt::kCholesky, L).ok());
   efeplan::CovarianceContext ctx;
-  EXPECT_FALSE(efeplan::make_covariance_context(sm(bad), Approximation::kUT, UtParams{}, ctx).ok());
+  EXPECT_FALSE(efeplan::make_covariance_context(Sensor::range_bearing(Vec2::Zero()), sm(bad), Approximation::kUT, UtParams{}, ctx).ok());
   JointGaussian j;
   Vec m = Vec::Zero(3);
   m(0) = 1.0;

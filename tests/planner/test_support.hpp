@@ -146,24 +146,22 @@ struct RefSensor {
 
   static RefSensor from(const efeplan::Sensor& s) {
     RefSensor r;
-    switch (s.kind()) {
-      case efeplan::Sensor::Kind::kRangeBearing:
-        r.kind = Kind::kRangeBearing;
-        break;
-      case efeplan::Sensor::Kind::kRange:
-        r.kind = Kind::kRange;
-        break;
-      case efeplan::Sensor::Kind::kBearing:
-        r.kind = Kind::kBearing;
-        break;
-      case efeplan::Sensor::Kind::kBeacons:
-        r.kind = Kind::kBeacons;
-        break;
-      case efeplan::Sensor::Kind::kPosition:
-        r.kind = Kind::kPosition;
-        break;
+    const std::string_view name = s.kind_name();
+    if (name == "range_bearing") {
+      r.kind = Kind::kRangeBearing;
+    } else if (name == "range") {
+      r.kind = Kind::kRange;
+    } else if (name == "bearing") {
+      r.kind = Kind::kBearing;
+    } else if (name == "beacons") {
+      r.kind = Kind::kBeacons;
+    } else {
+      r.kind = Kind::kPosition;
     }
-    for (int i = 0; i < s.num_stations(); ++i) r.stations.push_back(s.station(i));
+    for (int i = 0; i < s.num_stations(); ++i) {
+      const efeplan::PointVec p = s.station(i);
+      r.stations.emplace_back(p(0), p(1));
+    }
     return r;
   }
 
@@ -460,14 +458,11 @@ inline RefJoint<double> ref_unscented_d(const RefSensor& sen, const Mat& R, cons
 
 inline RefJoint<double> ref_joint(const RefSensor& sen, const Mat& R, const Vec& m, const Mat& S,
                                   efeplan::Approximation a, const efeplan::UtParams& ut) {
-  switch (a) {
-    case efeplan::Approximation::kET1:
-      return ref_taylor(sen, R, m, S, false);
-    case efeplan::Approximation::kET2:
-      return ref_taylor(sen, R, m, S, true);
-    case efeplan::Approximation::kUT:
-      return ref_unscented_d(sen, R, m, S, ut.alpha, ut.beta, ut.kappa,
-                             ut.sqrt == efeplan::UtParams::Sqrt::kSymmetric);
+  if (a == efeplan::Approximation::kET1) return ref_taylor(sen, R, m, S, false);
+  if (a == efeplan::Approximation::kET2) return ref_taylor(sen, R, m, S, true);
+  if (a == efeplan::Approximation::kUT) {
+    return ref_unscented_d(sen, R, m, S, ut.alpha, ut.beta, ut.kappa,
+                           ut.sqrt == efeplan::UtParams::Sqrt::kSymmetric);
   }
   return {};
 }

@@ -1,91 +1,172 @@
 // Gaussian approximations of the joint p(x, y) of Eq. (gauss-approx-joint):
-// p(x, y) ~ N([m; mu], [S Gamma; Gamma^T Sigma]) for y = g(x) + v.
+// p(x, y) ~ N([m; mu], [S Gamma; Gamma^T Sigma]) for y = g(x_s) + v.
 //
-//  ET1  first-order Taylor, Eq. (taylor1)
-//  ET2  second-order Taylor, Eq. (taylor2), with the mean term (1/2) tr(H_i S)
-//  UT   unscented transform, Eqs. (ut_spoints)-(ut-sigma-gamma)
+// An approximation is one file in planner/src/approximations/ (with its
+// test): its wire name, its parameters (as data, params.hpp) and a rule that
+// gives, at a mean m and a covariance S,
+//   - the moments mu, Sigma and the conditional covariance
+//     C = Sigma - Gamma^T S^-1 Gamma of y given x (Lemma 1), and their
+//     derivatives in the read components of m (for the exact EFE gradient);
+//   - the full joint with the cross-covariance Gamma (for the filter).
+// The build collects the files into the registry (approximation_types()).
 //
-// Besides (mu, Sigma, Gamma) each approximation also gives the conditional
-// covariance C = Sigma - Gamma^T S^-1 Gamma of y given x (Eq. likelihood), in
-// the closed form that follows from its own algebra:
-//  ET1: C = R
-//  ET2: C = R + (1/2) [tr(H_i S H_j S)]_ij
-//  UT:  C = R + (beta - alpha^2) s s^T + (1/c) sum_k a_k a_k^T
-// with c = D_x + lambda, a_k = (delta_k+ + delta_k-)/2 the half sums of the
-// sigma-point deviations delta_k+- = g(m +- sqrt(c) L_k) - g(m) and
-// s = (1/c) sum_k a_k = mu - g(m). The UT form is derived in
-// docs/unscented-ambiguity.md; it shows that the UT's ambiguity depends on the
-// state unless beta = alpha^2 and alpha -> 0, contrary to Theorem 3.
-// `conditional_from_definition` computes C directly from (Sigma, Gamma, S) so
-// that the closed forms can be checked against the definition.
+//  ET1  first-order Taylor, Eq. (taylor1): C = R
+//  ET2  second-order Taylor, Eq. (taylor2): C = R + (1/2) [tr(H_i S H_j S)]_ij
+//  UT   unscented transform, Eqs. (ut_spoints)-(ut-sigma-gamma), in the
+//       closed form of docs/unscented-ambiguity.md
+//  CKF  third-degree spherical-radial cubature: 2 D_x points m +- sqrt(D_x) L_k
+//  GH   tensor-product Gauss-Hermite of order p over the read components
+//
+// Every rule works in the read components x_s of the state: y depends on
+// them alone, so its moments depend on m_s and S_ss, and the other
+// components enter Gamma through S[:, s].
 #pragma once
 
 #include <array>
+#include <string>
+#include <string_view>
+#include <vector>
 
 #include "efeplan/model.hpp"
+#include "efeplan/params.hpp"
 #include "efeplan/types.hpp"
 
 namespace efeplan {
 
-enum class Approximation { kET1, kET2, kUT };
+struct ApproximationType;
+
+// Which approximation: a handle by wire name into the registry. The paper's
+// three have named constants for C++ callers; any registered one is
+// Approximation::named("CKF").
+class Approximation {
+ public:
+  constexpr Approximation() = default;
+  constexpr explicit Approximation(std::string_view name) : name_(name) {}
+  static const Approximation kET1, kET2, kUT;
+  // The registered approximation of that name (its handle), or nullopt.
+  static bool find(std::string_view name, Approximation& out);
+  [[nodiscard]] constexpr std::string_view name() const { return name_; }
+  [[nodiscard]] const ApproximationType* type() const;
+  friend constexpr bool operator==(Approximation a, Approximation b) {
+    return a.name_ == b.name_;
+  }
+
+ private:
+  std::string_view name_ = "ET2";
+};
+inline constexpr Approximation Approximation::kET1{"ET1"};
+inline constexpr Approximation Approximation::kET2{"ET2"};
+inline constexpr Approximation Approximation::kUT{"UT"};
+
 const char* approximation_name(Approximation a);
 
+// Parameters of the sigma-point and quadrature rules (the block "ut", "ckf"
+// or "gh" of a request; each rule declares which fields it takes).
 struct UtParams {
-  // Square root of S used for the sigma points: the symmetric root
+  // Square root of S used for the points: the symmetric root
   // (sqrt(S) sqrt(S) = S, as in the paper's Eq. (ut_spoints)) or the lower
   // Cholesky factor. Both satisfy L L^T = S; for a non-linear g they give
-  // different sigma points and so slightly different moments.
+  // different points and so slightly different moments.
   enum class Sqrt { kSymmetric, kCholesky };
-  double alpha = 1e-3;
-  double beta = 2.0;
-  double kappa = 0.0;
+  double alpha = 1e-3;  // UT
+  double beta = 2.0;    // UT
+  double kappa = 0.0;   // UT
   Sqrt sqrt = Sqrt::kSymmetric;
+  int order = 5;        // GH: points per read component
 
   // lambda = alpha^2 (D_x + kappa) - D_x; c = D_x + lambda = alpha^2 (D_x + kappa).
   [[nodiscard]] double c(int dx) const { return alpha * alpha * (dx + kappa); }
   // alpha > 0, c > 0, all finite.
   [[nodiscard]] Status validate(int dx) const;
 };
+using RuleParams = UtParams;
 
 // A square root L of an SPD matrix, L L^T = S.
 Status matrix_sqrt(const StateMat& S, UtParams::Sqrt kind, StateMat& L);
+Status matrix_sqrt(const ReadMat& S, UtParams::Sqrt kind, ReadMat& L);
 
 // The joint Gaussian's observation parameters.
 struct JointGaussian {
   ObsVec mu;      // E[y]
   ObsMat Sigma;   // Cov[y]
   CrossMat Gamma; // Cov[x, y], D_x x D_y
-  ObsMat C;       // Sigma - Gamma^T S^-1 Gamma, in closed form (see above)
+  ObsMat C;       // Sigma - Gamma^T S^-1 Gamma, in the rule's closed form
 };
 
-// Moments of y and their derivatives with respect to the position p, the
+// Moments of y and their derivatives in the read components z = m_s, the
 // part of the approximation that the expected free energy needs.
 struct ObsMoments {
   ObsVec mu;
   ObsMat Sigma;
   ObsMat C;
-  std::array<ObsVec, 2> dmu;
-  std::array<ObsMat, 2> dSigma;
-  std::array<ObsMat, 2> dC;
-  ObsStateMat ut_diff;  // UT only: columns d_k = delta_k+ - delta_k-
+  std::array<ObsVec, kMaxRead> dmu;
+  std::array<ObsMat, kMaxRead> dSigma;
+  std::array<ObsMat, kMaxRead> dC;
 };
 
-// Per-covariance data reused across evaluations at different means: the
-// position block of S and, for the UT, the scaled position rows of its root.
+// Per-covariance data reused across evaluations at different means: S at the
+// read components and, for the point rules, the points' offsets from the
+// mean in the read components with their weights.
 struct CovarianceContext {
   int dx = 0;
-  Mat2 Spp;                          // S[0:2, 0:2]
-  StateMat L;                        // UT: L L^T = S
-  Eigen::Matrix<double, 2, Eigen::Dynamic, 0, 2, kMaxState> offsets;  // UT: sqrt(c) L[0:2, :]
+  ReadMat Sss;   // S_ss
+  StateMat L;    // UT, CKF: L L^T = S
   double c = 0.0;
+  // UT: sqrt(c) L[s, :] (n_s x D_x).
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxRead, kMaxState> offsets;
+  // CKF, GH: point i is z + offset[i] with weight w[i] and standardised
+  // coordinate zeta[i] (chi_i - m = K zeta_i); Gamma = K G, G = sum_i w_i
+  // zeta_i (y_i - mu)^T.
+  std::vector<ReadVec> point_offset;
+  std::vector<StateVec> zeta;
+  std::vector<double> weight;
+  StateMat K;
 };
-Status make_covariance_context(const StateMat& S, Approximation approx, const UtParams& ut,
-                               CovarianceContext& ctx);
 
-// mu, Sigma, C (and with `gradient`, their derivatives in p) at mean m whose
-// position is p, for the covariance in ctx.
+// The rule an approximation file implements.
+class ApproximationRule {
+ public:
+  virtual ~ApproximationRule() = default;
+  // Parameters valid for this state and sensor (the field named on failure).
+  [[nodiscard]] virtual Status validate(const UtParams& p, const Sensor& sensor, int dx) const;
+  virtual Status prepare(const Sensor& sensor, const StateMat& S, const UtParams& p,
+                         CovarianceContext& ctx) const = 0;
+  // mu, Sigma, C at a mean whose read components are z; with `gradient`
+  // also their derivatives in z. Allocates nothing.
+  virtual Status moments(const Sensor& sensor, const ObsMat& R, const UtParams& p,
+                         const ReadVec& z, const CovarianceContext& ctx, bool gradient,
+                         ObsMoments& out) const = 0;
+  // The joint at N(m, S) (ctx prepared for S), Gamma included.
+  virtual Status joint(const Sensor& sensor, const ObsMat& R, const UtParams& p,
+                       const StateVec& m, const StateMat& S, const CovarianceContext& ctx,
+                       JointGaussian& out) const = 0;
+};
+
+// A registry entry: one per file in planner/src/approximations/.
+struct ApproximationType {
+  std::string name;         // wire name, "ET2"
+  std::string description;  // one line
+  std::string params_key;   // the request block of its parameters ("ut"), or ""
+  std::vector<ParamSpec> params;  // fields of that block (names of UtParams fields)
+  const ApproximationRule* rule = nullptr;
+};
+
+const std::vector<const ApproximationType*>& approximation_types();
+const ApproximationType* find_approximation_type(std::string_view name);
+
+// Set or read a UtParams field by its wire name ("alpha", "sqrt", "order");
+// false for an unknown name.
+bool set_rule_param(UtParams& p, std::string_view name, double value);
+bool get_rule_param(const UtParams& p, std::string_view name, double& value);
+
+// The per-covariance data for S under `approx`.
+Status make_covariance_context(const Sensor& sensor, const StateMat& S, Approximation approx,
+                               const UtParams& ut, CovarianceContext& ctx);
+
+// mu, Sigma, C (and with `gradient`, their derivatives in z) at a mean whose
+// read components are z, for the covariance in ctx.
 Status observation_moments(const Sensor& sensor, const ObsMat& R, Approximation approx,
-                           const UtParams& ut, const Vec2& p, const CovarianceContext& ctx,
+                           const UtParams& ut, const ReadVec& z, const CovarianceContext& ctx,
                            bool gradient, ObsMoments& out);
 
 // The full joint (mu, Sigma, Gamma, C) at N(m, S).
@@ -115,5 +196,8 @@ Status ambiguity(const ObsMat& C, double& value);
 // mean difference is wrapped into (-pi, pi] (bit i for output i).
 Status gaussian_kl(const ObsVec& mu1, const ObsMat& S1, const ObsVec& mu2, const ObsMat& S2,
                    unsigned angles, double& value);
+
+// Angle outputs of v wrapped into (-pi, pi].
+void wrap_angle_outputs(const Sensor& sensor, ObsVec& v);
 
 }  // namespace efeplan

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <optional>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -53,6 +54,13 @@ struct Objective {
 // MPC's cost matrix defaults to diag(1, 1, 0, ...) and its goal state to zero
 // (set goal_state).
 std::optional<Objective> agent_objective(std::string_view name, int state_dim);
+// The agents by name, one table (the api, runs and capabilities read it).
+struct AgentPreset {
+  std::string name;
+  std::string description;
+  Objective (*make)(int state_dim) = nullptr;
+};
+const std::vector<AgentPreset>& agent_presets();
 
 struct StepBreakdown {
   Gaussian state;  // predicted N(m_t, S_t)

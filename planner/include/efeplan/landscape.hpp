@@ -4,6 +4,7 @@
 // the point, covariance = cov.
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include "efeplan/efe.hpp"
@@ -35,5 +36,16 @@ struct Landscape {
 Status compute_landscape(const Model& model, const Goal& goal, const StateMat& cov,
                          const StateVec& base_state, const GridAxis& x, const GridAxis& y,
                          const std::vector<Objective>& objectives, Landscape& out);
+
+// Where each approximation is wrong: at every grid point the KL divergence
+// KL(reference || approximation) on p(y) of the objectives' approximations,
+// against a Monte Carlo reference of `samples` draws (moments.hpp). The
+// same seeded standard-normal draws serve every point (common random
+// numbers), so the map's noise does not vary from point to point. Points
+// where the sensor is singular (at a station) are undefined.
+Status compute_error_landscape(const Model& model, const StateMat& cov, const StateVec& base_state,
+                               const GridAxis& x, const GridAxis& y,
+                               const std::vector<Objective>& objectives, long long samples,
+                               uint64_t seed, Landscape& out);
 
 }  // namespace efeplan

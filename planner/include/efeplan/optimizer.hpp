@@ -39,6 +39,14 @@ namespace efeplan {
 enum class Algorithm { kSLSQP, kLBFGS, kMMA, kCCSAQ, kTNewton, kVar2 };
 const char* algorithm_name(Algorithm a);  // "LD_SLSQP", ...
 bool parse_algorithm(const std::string& name, Algorithm& out);
+// The algorithms, one table: the API's name (LD_TNEWTON for NLopt's
+// LD_TNEWTON_PRECOND_RESTART) and a one-line description.
+struct AlgorithmInfo {
+  Algorithm id;
+  const char* wire_name;
+  const char* description;
+};
+const std::vector<AlgorithmInfo>& algorithms();
 
 enum class Strategy { kAuto, kSingle };
 const char* strategy_name(Strategy s);  // "auto", "single"

@@ -43,7 +43,7 @@ struct Scenario {
   StateVec initial_state;
   Gaussian initial_belief;
   Goal goal;                       // the EFE agents' goal prior
-  Vec2 goal_position = Vec2::Zero();  // where final distances are measured from
+  PointVec goal_position = PointVec::Zero(2);  // where final distances are measured from
   int steps = 30;
   PlanOptions plan;                // horizon, bounds, solver
   WarmStart warm_start = WarmStart::kZeros;

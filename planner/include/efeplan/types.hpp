@@ -48,10 +48,17 @@ const char* code_name(Code c);
 struct Status {
   Code code = Code::kOk;
   std::string message;
+  // The input the failure is about, relative to the object validated
+  // ("stations/1", "position_indices"), when the step knows it: the api
+  // appends it to the object's JSON pointer instead of guessing.
+  std::string field;
 
   [[nodiscard]] bool ok() const { return code == Code::kOk; }
   static Status Ok() { return {}; }
-  static Status Error(Code c, std::string msg) { return {c, std::move(msg)}; }
+  static Status Error(Code c, std::string msg) { return {c, std::move(msg), {}}; }
+  static Status Error(Code c, std::string msg, std::string field) {
+    return {c, std::move(msg), std::move(field)};
+  }
 };
 
 // A Gaussian N(mean, cov).

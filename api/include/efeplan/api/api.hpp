@@ -32,6 +32,9 @@ struct Limits {
   // trials store; 0: no limit.
   unsigned long long max_run_cost = 2'000'000'000ULL;
   unsigned long long max_run_values = 50'000'000ULL;
+  // Monte Carlo samples of one /v1/moments reference; a kl_to_reference
+  // landscape may draw ten times as many in all (grid points x samples).
+  long long max_moment_samples = 2'000'000;
 };
 
 class ApiError : public std::runtime_error {
@@ -68,6 +71,12 @@ json filter(const json& request, const Limits& limits);
 json efe(const json& request, const Limits& limits);
 json plan(const json& request, const Limits& limits);
 json landscape(const json& request, const Limits& limits);
+// POST /v1/moments: every approximation's joint moments beside a Monte Carlo
+// reference, and their errors.
+json moments(const json& request, const Limits& limits);
+// GET /v1/capabilities: the registries (sensors, presets, approximations,
+// agents, algorithms, constraint kinds) with parameters and descriptions.
+json capabilities();
 
 // POST /v1/runs: a validated run, with the normalised config that is stored
 // (and hashed) so the same request replays to the same numbers.

@@ -33,6 +33,7 @@ struct Config {
   int max_repetitions = 1000;
   int max_grid = 250;
   int max_steps = 500;
+  long long max_moment_samples = 2'000'000;
   std::size_t max_body = 1 << 20;
   // Run cost quotas (api::run_cost): step evaluations of one run, numbers
   // its trajectories store, and step evaluations of every run queued or

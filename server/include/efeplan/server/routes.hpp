@@ -80,6 +80,10 @@ class Routes {
   void plan(const httplib::Request&, httplib::Response&, const std::string&, const Params&) const;
   void landscape(const httplib::Request&, httplib::Response&, const std::string&,
                  const Params&) const;
+  void moments(const httplib::Request&, httplib::Response&, const std::string&,
+               const Params&) const;
+  void capabilities(const httplib::Request&, httplib::Response&, const std::string&,
+                    const Params&) const;
   void submit_run(const httplib::Request&, httplib::Response&, const std::string&,
                   const Params&) const;
   void list_runs(const httplib::Request&, httplib::Response&, const std::string&,

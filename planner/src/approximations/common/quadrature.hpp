@@ -1,0 +1,23 @@
+// Support for the rules that integrate g against the Gaussian with points
+// and positive weights (CKF, GH): chi_i = m + K zeta_i, sum_i w_i = 1,
+// sum_i w_i zeta_i = 0, sum_i w_i zeta_i zeta_i^T = I, so that
+//   mu    = sum_i w_i y_i,                 y_i = g(chi_i)
+//   Sigma = R + sum_i w_i (y_i - mu)(y_i - mu)^T
+//   G     = sum_i w_i zeta_i (y_i - mu)^T,  Gamma = K G
+//   C     = Sigma - Gamma^T S^-1 Gamma = Sigma - G^T G  (K K^T restricted as below)
+// (for CKF K = L with L L^T = S; for GH over the read components
+// K = S[:, s] L_s^-T with L_s L_s^T = S_ss, so Gamma^T S_ss^-1 Gamma_s = G^T G).
+// Angle outputs: y_i - y_ref is wrapped, y_ref = g(m_s).
+#pragma once
+
+#include "efeplan/approximation.hpp"
+
+namespace efeplan::approximations {
+
+Status quadrature_moments(const Sensor& sensor, const ObsMat& R, const ReadVec& z,
+                          const CovarianceContext& ctx, bool gradient, ObsMoments& out);
+
+Status quadrature_joint(const Sensor& sensor, const ObsMat& R, const StateVec& m,
+                        const CovarianceContext& ctx, JointGaussian& out);
+
+}  // namespace efeplan::approximations

@@ -1,0 +1,96 @@
+#include "taylor.hpp"
+
+namespace efeplan::approximations {
+
+Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const ReadVec& z,
+                      const ReadMat& Sss, bool gradient, ObsMoments& out) {
+  const int dy = sensor.dim();
+  const int ns = sensor.num_reads();
+  SensorDerivatives d;
+  const int order = (second ? 2 : 1) + (gradient ? 1 : 0);
+  Status st = sensor.evaluate(z, order, d);
+  if (!st.ok()) return st;
+  const ObsReadMat JS = d.J * Sss;  // D_y x n_s
+  out.mu = d.y;
+  out.C = R;
+  if (second) {
+    // Eq. (taylor2): mu_i = g_i + (1/2) tr(H_i S), C_ij = R_ij + (1/2) tr(H_i S H_j S)
+    std::array<ReadMat, kMaxObs> M;
+    for (int i = 0; i < dy; ++i) {
+      const auto si = static_cast<size_t>(i);
+      M[si] = d.H[si] * Sss;
+      out.mu(i) += 0.5 * M[si].trace();
+    }
+    for (int i = 0; i < dy; ++i) {
+      for (int j = 0; j <= i; ++j) {
+        const auto si = static_cast<size_t>(i), sj = static_cast<size_t>(j);
+        const double v = 0.5 * (M[si].cwiseProduct(M[sj].transpose())).sum();
+        out.C(i, j) += v;
+        if (j != i) out.C(j, i) += v;
+      }
+    }
+    if (gradient) {
+      for (int k = 0; k < ns; ++k) {
+        const auto sk = static_cast<size_t>(k);
+        std::array<ReadMat, kMaxObs> N;
+        out.dmu[sk] = d.J.col(k);
+        for (int i = 0; i < dy; ++i) {
+          const auto si = static_cast<size_t>(i);
+          N[si] = d.T[si][sk] * Sss;
+          out.dmu[sk](i) += 0.5 * N[si].trace();
+        }
+        ObsMat& dC = out.dC[sk];
+        dC.resize(dy, dy);
+        for (int i = 0; i < dy; ++i) {
+          for (int j = 0; j <= i; ++j) {
+            const auto si = static_cast<size_t>(i), sj = static_cast<size_t>(j);
+            const double v = 0.5 * ((N[si].cwiseProduct(M[sj].transpose())).sum() +
+                                    (N[sj].cwiseProduct(M[si].transpose())).sum());
+            dC(i, j) = v;
+            dC(j, i) = v;
+          }
+        }
+      }
+    }
+  } else if (gradient) {
+    for (int k = 0; k < ns; ++k) {
+      out.dmu[static_cast<size_t>(k)] = d.J.col(k);
+      out.dC[static_cast<size_t>(k)] = ObsMat::Zero(dy, dy);
+    }
+  }
+  out.Sigma = JS * d.J.transpose() + out.C;
+  if (gradient) {
+    // dJ/dz_k: row i is H_i(:, k)^T.
+    ObsReadMat dJ(dy, ns);
+    for (int k = 0; k < ns; ++k) {
+      for (int i = 0; i < dy; ++i) dJ.row(i) = d.H[static_cast<size_t>(i)].col(k).transpose();
+      const ObsMat t = dJ * JS.transpose();
+      out.dSigma[static_cast<size_t>(k)] = t + t.transpose() + out.dC[static_cast<size_t>(k)];
+    }
+  }
+  wrap_angle_outputs(sensor, out.mu);
+  return Status::Ok();
+}
+
+Status taylor_joint(const Sensor& sensor, const ObsMat& R, bool second, const StateVec& m,
+                    const StateMat& S, const CovarianceContext& ctx, JointGaussian& out) {
+  ReadVec z;
+  sensor.gather(m, z);
+  ObsMoments mom;
+  Status st = taylor_moments(sensor, R, second, z, ctx.Sss, false, mom);
+  if (!st.ok()) return st;
+  SensorDerivatives d;
+  st = sensor.evaluate(z, 1, d);
+  if (!st.ok()) return st;
+  out.mu = mom.mu;
+  out.Sigma = mom.Sigma;
+  out.C = mom.C;
+  // Eq. (taylor1): Gamma = S G_x^T = S[:, s] J^T
+  out.Gamma = CrossMat::Zero(S.rows(), sensor.dim());
+  for (int k = 0; k < sensor.num_reads(); ++k) {
+    out.Gamma += S.col(sensor.read_index(k)) * d.J.col(k).transpose();
+  }
+  return Status::Ok();
+}
+
+}  // namespace efeplan::approximations

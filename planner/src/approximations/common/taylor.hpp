@@ -1,0 +1,18 @@
+// Support for the Taylor approximations (ET1, ET2): moments from the
+// sensor's derivatives at the mean, shared by their files.
+#pragma once
+
+#include "efeplan/approximation.hpp"
+
+namespace efeplan::approximations {
+
+// Eq. (taylor1) (second = false) or Eq. (taylor2) (second = true) at the
+// mean with read components z, and with `gradient` their derivatives in z.
+Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const ReadVec& z,
+                      const ReadMat& Sss, bool gradient, ObsMoments& out);
+
+// The joint: the moments above and Gamma = S[:, s] J^T, Eq. (taylor1).
+Status taylor_joint(const Sensor& sensor, const ObsMat& R, bool second, const StateVec& m,
+                    const StateMat& S, const CovarianceContext& ctx, JointGaussian& out);
+
+}  // namespace efeplan::approximations
