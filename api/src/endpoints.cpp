@@ -420,7 +420,7 @@ json landscape(const json& request, const Limits& limits) {
     const long long points = static_cast<long long>(gx.n) * gy.n;
     if (auto fr = r.optional("reference")) {
       fr->allow_only({"samples", "seed"}, "reference");
-      if (auto fs = fr->optional("samples")) samples = fs->integer(100, limits.max_moment_samples);
+      if (auto fs = fr->optional("samples")) samples = fs->integer(100, 1LL << 40);
       if (auto fs = fr->optional("seed")) seed = fs->unsigned64();
     }
     if (points * samples > 10 * limits.max_moment_samples) {

@@ -24,7 +24,7 @@ std::string schema_name(const std::string& wire) {
   return out;
 }
 
-json ref(const std::string& name) { return {{"$ref", "#/components/schemas/" + name}}; }
+json schema_ref(const std::string& name) { return {{"$ref", "#/components/schemas/" + name}}; }
 
 }  // namespace
 
@@ -42,7 +42,7 @@ void add_registries(json& doc) {
     sch["description"] = t->description + ". Outputs: " + t->outputs + ".";
     json props = json::object();
     props["type"] = {{"type", "string"}, {"enum", json::array({t->name})}};
-    props["R"] = {{"allOf", json::array({ref("Matrix")})},
+    props["R"] = {{"allOf", json::array({schema_ref("Matrix")})},
                   {"description", "D_y x D_y measurement noise covariance (SPD)"}};
     json required = json::array({"type", "R"});
     if (t->has_min_range) {
@@ -70,10 +70,9 @@ void add_registries(json& doc) {
     sch["properties"] = std::move(props);
     sch["required"] = std::move(required);
     s[name] = std::move(sch);
-    one_of.push_back(ref(name));
+    one_of.push_back(schema_ref(name));
     mapping[t->name] = "#/components/schemas/" + name;
   }
-  for (const char* old : {"StationSensor", "BeaconsSensor", "PositionSensor"}) s.erase(old);
   s["Sensor"] = {{"description",
                   "A sensor of the registry (GET /v1/capabilities lists them with their "
                   "parameters). R is the D_y x D_y measurement noise covariance (SPD)."},
@@ -121,7 +120,7 @@ void add_registries(json& doc) {
   }
   auto add_blocks = [&](json& properties, const std::string& prefix) {
     for (const auto& [key, name] : blocks.items()) {
-      properties[prefix + key] = ref(name.get<std::string>());
+      properties[prefix + key] = schema_ref(name.get<std::string>());
     }
   };
   add_blocks(s["ObjectiveExplicit"]["properties"], "");

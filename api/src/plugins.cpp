@@ -314,6 +314,11 @@ UtParams parse_rule_params(const Field& f, Approximation a, const Model& model) 
   }
   const Status st = t.rule->validate(out, model.sensor, model.state_dim());
   if (!st.ok()) {
+    // A parameter the rule refuses for this model (the UT's kappa against
+    // D_x, GH's point count against the read components) is out of range.
+    if (!st.field.empty() && st.code == Code::kInvalidArgument) {
+      reject(codes::kOutOfRange, st.message, f.path_to(st.field));
+    }
     core_failure(st, st.field.empty() ? f.path() : f.path_to(st.field),
                  "invalid " + t.params_key);
   }

@@ -17,12 +17,14 @@ constexpr int kBatches = 100;
 struct Sums {
   long long n = 0;
   StateVec sx;
+  StateMat sxx;
   ObsVec sy;
   ObsMat syy;
   CrossMat sxy;
   void reset(int dx, int dy) {
     n = 0;
     sx = StateVec::Zero(dx);
+    sxx = StateMat::Zero(dx, dx);
     sy = ObsVec::Zero(dy);
     syy = ObsMat::Zero(dy, dy);
     sxy = CrossMat::Zero(dx, dy);
@@ -30,6 +32,7 @@ struct Sums {
   void add(const Sums& o) {
     n += o.n;
     sx += o.sx;
+    sxx += o.sxx;
     sy += o.sy;
     syy += o.syy;
     sxy += o.sxy;
@@ -38,6 +41,10 @@ struct Sums {
   [[nodiscard]] ObsMat cov() const {
     const double k = static_cast<double>(n);
     return (syy - sy * sy.transpose() / k) / (k - 1.0);
+  }
+  [[nodiscard]] StateMat xcov() const {
+    const double k = static_cast<double>(n);
+    return (sxx - sx * sx.transpose() / k) / (k - 1.0);
   }
   [[nodiscard]] CrossMat cross() const {
     const double k = static_cast<double>(n);
@@ -103,6 +110,7 @@ Status estimate(const Sensor& sensor, const ObsMat& R, const Gaussian& belief, l
       dev += Lr * zy;
       ++batch.n;
       batch.sx += dxv;
+      batch.sxx += dxv * dxv.transpose();
       batch.sy += dev;
       batch.syy += dev * dev.transpose();
       batch.sxy += dxv * dev.transpose();
@@ -147,8 +155,17 @@ Status estimate(const Sensor& sensor, const ObsMat& R, const Gaussian& belief, l
   out.mean_se = se(m1, m2);
   out.cov_se = se(c1, c2);
   out.cross_cov_se = se(x1, x2);
-  // C = Sigma - Gamma^T S^-1 Gamma of the moment-matched joint.
-  const CrossMat X = ls.solve(out.cross_cov);
+  // C = Sigma - Gamma^T S^-1 Gamma of the moment-matched joint, with the
+  // samples' own S: the Schur complement of one sample covariance matrix,
+  // positive semi-definite by construction (with the exact S sampling
+  // noise in Gamma could make it indefinite where g is nearly linear).
+  StateMat Sx = all.xcov();
+  symmetrize(Sx);
+  Eigen::LLT<StateMat> lx(dx);
+  if (!checked_llt(Sx, lx)) {
+    return Status::Error(Code::kNotPositiveDefinite, "the samples' state covariance is singular");
+  }
+  const CrossMat X = lx.solve(out.cross_cov);
   out.conditional_cov = out.cov - out.cross_cov.transpose() * X;
   symmetrize(out.conditional_cov);
   st = ambiguity(out.conditional_cov, out.ambiguity);

@@ -69,6 +69,14 @@ Status Sensor::make(std::string_view type_name, const ParamMap& params,
   s.type_ = type;
   Status st = complete_params(*type, params, s.params_);
   if (!st.ok()) return st;
+  for (const auto& [name, v] : s.params_) {
+    for (double x : v.values) {
+      if (!std::isfinite(x)) {
+        return Status::Error(Code::kInvalidArgument, "parameter '" + name + "' must be finite",
+                             name);
+      }
+    }
+  }
   st = type->create(s.params_, s.model_);
   if (!st.ok()) return st;
   // Read groups: given, else the layout's, else consecutive from x1.
@@ -136,16 +144,24 @@ Status Sensor::make(std::string_view type_name, const ParamMap& params,
   return Status::Ok();
 }
 
+Sensor Sensor::invalid(std::string_view type, Status why) {
+  Sensor s;
+  StateLayout planar;
+  planar.position = {0, 1};
+  (void)Sensor::make("position", {}, {}, planar, kMaxState, nullptr, s);
+  if (const SensorType* t = find_sensor_type(type)) s.type_ = t;
+  s.invalid_ = std::move(why);
+  return s;
+}
+
 namespace {
 Sensor must(std::string_view type, const ParamMap& params) {
   Sensor s;
   StateLayout planar;
   planar.position = {0, 1};
   planar.velocity = {2, 3};
-  if (!Sensor::make(type, params, {}, planar, kMaxState, nullptr, s).ok()) {
-    (void)Sensor::make("position", {}, {}, planar, kMaxState, nullptr, s);
-  }
-  return s;
+  const Status st = Sensor::make(type, params, {}, planar, kMaxState, nullptr, s);
+  return st.ok() ? s : Sensor::invalid(type, st);
 }
 ParamMap point_param(const char* name, const Vec2& p) {
   ParamMap m;
@@ -172,15 +188,8 @@ Sensor Sensor::beacons(const std::vector<Vec2>& stations) {
     v.values.push_back(s.y());
   }
   m["stations"] = std::move(v);
-  Sensor s;
-  StateLayout planar;
-  planar.position = {0, 1};
-  planar.velocity = {2, 3};
-  if (!Sensor::make("beacons", m, {}, planar, kMaxState, nullptr, s).ok()) {
-    // Too many (or no) stations: keep the request visible to validate().
-    s = must("position", {});
-  }
-  return s;
+  // Too many (or no) stations give a sensor whose validate() says so.
+  return must("beacons", m);
 }
 Sensor Sensor::position() { return must("position", {}); }
 
@@ -191,6 +200,7 @@ int Sensor::max_read_index() const {
 }
 
 Status Sensor::validate(int state_dim) const {
+  if (!invalid_.ok()) return invalid_;
   if (model_ == nullptr) return Status::Error(Code::kInvalidArgument, "no sensor");
   if (model_->dim() < 1 || model_->dim() > kMaxObs) {
     return Status::Error(Code::kInvalidArgument,

@@ -97,10 +97,8 @@ TEST(Plugins, EverySensorWithEveryApproximationPlans) {
                      {"cov", eye(dx, 0.05)}};
       r["belief"]["mean"][0] = 1.0;
       r["belief"]["mean"][1] = -1.0;
-      std::vector<double> goal(static_cast<std::size_t>(dx), 0.0);
-      goal[0] = -1.0;
-      goal[1] = 1.0;
-      if (dx == 6) goal[2] = 0.5;
+      json goal = json::array();
+      for (int i = 0; i < dx; ++i) goal.push_back(i == 0 ? -1.0 : i == 1 ? 1.0 : (i == 2 && dx == 6 ? 0.5 : 0.0));
       r["goal"] = {{"state", goal}, {"cov", eye(dy, 0.5)}};
       r["control_bounds"] = {{"lower", std::vector<double>(static_cast<std::size_t>(dx / 2), -1.0)},
                              {"upper", std::vector<double>(static_cast<std::size_t>(dx / 2), 1.0)}};
@@ -144,9 +142,11 @@ TEST(Plugins, ReadIndicesAreValidatedWithPointers) {
   expect_api_error([&] { api::plan(bad, Limits{}); }, 422, "wrong_dimension",
                    "/model/sensor/position_indices");
   // Given explicitly, they are read: swapping x1 and x2 mirrors the bearing.
-  json swapped = efe_request();
+  json plain = efe_request();
+  plain["goal"] = json::parse(R"({"mean": [1.2, 0.4], "cov": [[0.5, 0], [0, 0.5]]})");
+  json swapped = plain;
   swapped["model"]["sensor"]["position_indices"] = json::array({1, 0});
-  const json a = api::efe(efe_request(), Limits{}), b = api::efe(swapped, Limits{});
+  const json a = api::efe(plain, Limits{}), b = api::efe(swapped, Limits{});
   EXPECT_NE(a["efe"]["total"], b["efe"]["total"]);
 }
 

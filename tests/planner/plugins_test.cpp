@@ -124,7 +124,9 @@ TEST_P(EverySensor, DerivativesMatchFiniteDifferences) {
     SensorDerivatives d;
     ASSERT_TRUE(s.evaluate(z, 3, d).ok());
     for (int i = 0; i < dy; ++i) {
-      if (s.is_angle(i)) EXPECT_TRUE(d.y(i) > -efeplan::kPi && d.y(i) <= efeplan::kPi);
+      if (s.is_angle(i)) {
+        EXPECT_TRUE(d.y(i) > -efeplan::kPi && d.y(i) <= efeplan::kPi);
+      }
     }
     const double h = 1e-4;
     for (int k = 0; k < ns; ++k) {

@@ -4,8 +4,9 @@
 // approximation's error against it.
 //
 // The reference's conditional covariance C = Sigma - Gamma^T S^-1 Gamma is
-// that of the moment-matched Gaussian joint (what every approximation
-// approximates); its ambiguity is (D_y/2) ln(2 pi e) + (1/2) ln|C|. The
+// that of the moment-matched Gaussian joint of the samples (what every
+// approximation approximates; S the samples' covariance, so that C is
+// positive semi-definite); its ambiguity is (D_y/2) ln(2 pi e) + (1/2) ln|C|. The
 // exact conditional entropy of y given x is (D_y/2) ln(2 pi e) +
 // (1/2) ln|R| whatever g is (y | x is Gaussian), which is ET1's ambiguity:
 // the state dependence of ET2's, the UT's, CKF's and GH's ambiguity comes

@@ -121,6 +121,9 @@ class Sensor {
   // Any registered type with its defaults for a planar [x1, x2, v1, v2]
   // state (throws nothing; an unknown type gives `position`).
   static Sensor of_type(std::string_view type, const ParamMap& params);
+  // What the factories above return for parameters make() refuses: a sensor
+  // whose validate() gives the reason (and that evaluates as `position`).
+  static Sensor invalid(std::string_view type, Status why);
 
   [[nodiscard]] const SensorType& type() const { return *type_; }
   [[nodiscard]] const char* kind_name() const { return type_->name.c_str(); }
@@ -174,6 +177,7 @@ class Sensor {
   std::array<int, kMaxRead> reads_{};
   int n_reads_ = 0;
   double min_range_ = 1e-9;
+  Status invalid_;
 };
 
 }  // namespace efeplan

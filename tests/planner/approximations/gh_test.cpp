@@ -42,7 +42,9 @@ TEST(GaussHermite, WeightsAndNodesIntegrateTheNormalMoments) {
     EXPECT_NEAR(z1, 0.0, 1e-14);
     EXPECT_NEAR(z11, 1.0, 1e-13);
     EXPECT_NEAR(z12, 0.0, 1e-14);
-    if (order >= 3) EXPECT_NEAR(z1111, 3.0, 1e-12);
+    if (order >= 3) {
+      EXPECT_NEAR(z1111, 3.0, 1e-12);
+    }
   }
 }
 
