@@ -183,7 +183,7 @@ Objective objective(Reader& r, const Model& model) {
   if (kind < 5) {
     o = *agent_objective(kAgents[kind], dx);
   } else {
-    o.approximation = static_cast<Approximation>(r.pick(3));
+    o.approximation = Approximation(approximation_types()[static_cast<size_t>(r.pick(static_cast<int>(approximation_types().size())))]->name);
     o.ambiguity = r.flag();
     o.wrap_angles = r.flag();
   }
@@ -267,7 +267,7 @@ bool build(Reader& r, Problem& p) {
     for (int i = 0; i < dy; ++i) p.observation(i) += size * r.signed_unit();
   }
   if (!p.observation.allFinite()) return false;
-  p.filter_approx = static_cast<Approximation>(r.pick(3));
+  p.filter_approx = Approximation(approximation_types()[static_cast<size_t>(r.pick(static_cast<int>(approximation_types().size())))]->name);
   if (p.filter_approx == Approximation::kUT && r.flag()) p.filter_ut = ut_params(r, dx);
   if (!p.filter_ut.validate(dx).ok()) return false;
 
