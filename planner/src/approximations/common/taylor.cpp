@@ -2,23 +2,26 @@
 
 namespace efeplan::approximations {
 
-Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const ReadVec& z,
-                      const ReadMat& Sss, bool gradient, ObsMoments& out) {
+namespace {
+
+// The moments with read-component matrices of type RM: fixed 2 x 2 for the
+// planar sensors (the common case, where Eigen unrolls everything) or
+// ReadMat for any other number of read components.
+template <typename RM>
+void taylor_core(const Sensor& sensor, const ObsMat& R, bool second, const SensorDerivatives& d,
+                 const ReadMat& Sss_in, bool gradient, ObsMoments& out) {
   const int dy = sensor.dim();
   const int ns = sensor.num_reads();
-  SensorDerivatives d;
-  const int order = (second ? 2 : 1) + (gradient ? 1 : 0);
-  Status st = sensor.evaluate(z, order, d);
-  if (!st.ok()) return st;
-  const ObsReadMat JS = d.J * Sss;  // D_y x n_s
+  const RM Sss = Sss_in;
+  const ObsReadMat JS = d.J * Sss_in;  // D_y x n_s
   out.mu = d.y;
   out.C = R;
   if (second) {
     // Eq. (taylor2): mu_i = g_i + (1/2) tr(H_i S), C_ij = R_ij + (1/2) tr(H_i S H_j S)
-    std::array<ReadMat, kMaxObs> M;
+    std::array<RM, kMaxObs> M;
     for (int i = 0; i < dy; ++i) {
       const auto si = static_cast<size_t>(i);
-      M[si] = d.H[si] * Sss;
+      M[si] = RM(d.H[si]) * Sss;
       out.mu(i) += 0.5 * M[si].trace();
     }
     for (int i = 0; i < dy; ++i) {
@@ -32,11 +35,11 @@ Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const 
     if (gradient) {
       for (int k = 0; k < ns; ++k) {
         const auto sk = static_cast<size_t>(k);
-        std::array<ReadMat, kMaxObs> N;
+        std::array<RM, kMaxObs> N;
         out.dmu[sk] = d.J.col(k);
         for (int i = 0; i < dy; ++i) {
           const auto si = static_cast<size_t>(i);
-          N[si] = d.T[si][sk] * Sss;
+          N[si] = RM(d.T[si][sk]) * Sss;
           out.dmu[sk](i) += 0.5 * N[si].trace();
         }
         ObsMat& dC = out.dC[sk];
@@ -69,6 +72,21 @@ Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const 
     }
   }
   wrap_angle_outputs(sensor, out.mu);
+}
+
+}  // namespace
+
+Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const ReadVec& z,
+                      const ReadMat& Sss, bool gradient, ObsMoments& out) {
+  SensorDerivatives d;
+  const int order = (second ? 2 : 1) + (gradient ? 1 : 0);
+  Status st = sensor.evaluate(z, order, d);
+  if (!st.ok()) return st;
+  if (sensor.num_reads() == 2) {
+    taylor_core<Mat2>(sensor, R, second, d, Sss, gradient, out);
+  } else {
+    taylor_core<ReadMat>(sensor, R, second, d, Sss, gradient, out);
+  }
   return Status::Ok();
 }
 
