@@ -1,13 +1,16 @@
-// efeplan dashboard: three views (Plan, Landscape, Runs) behind keyboard-usable
-// tabs, routed by the URL hash (#plan, #landscape, #runs, #runs/<id>).
+// efeplan dashboard: four views (Plan, Landscape, Accuracy, Runs) behind
+// keyboard-usable tabs, routed by the URL hash (#plan, #landscape,
+// #accuracy, #runs, #runs/<id>). Every form is built from the server's
+// GET /v1/capabilities; <body data-ready> is set once they all are.
 
+import { AccuracyView } from './js/accuracy.js';
 import { api } from './js/api.js';
 import { LandscapeView } from './js/landscape.js';
 import { PlanView } from './js/plan.js';
 import { resizeWithin } from './js/plots.js';
 import { RunsView } from './js/runs.js';
 
-const TABS = ['plan', 'landscape', 'runs'];
+const TABS = ['plan', 'landscape', 'accuracy', 'runs'];
 
 function showGlobalError(message) {
   const el = document.getElementById('global-error');
@@ -101,11 +104,14 @@ async function showServerInfo() {
 }
 
 function main() {
+  const runs = new RunsView({ navigate });
   views = {
-    plan: new PlanView(),
+    plan: new PlanView({ navigate, runs }),
     landscape: new LandscapeView(),
-    runs: new RunsView({ navigate }),
+    accuracy: new AccuracyView(),
+    runs,
   };
+  Promise.all(Object.values(views).map((v) => v.ready)).then(() => { document.body.dataset.ready = 'true'; });
   setupTabs();
   window.addEventListener('hashchange', () => route());
   window.addEventListener('popstate', () => route());

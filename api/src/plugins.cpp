@@ -1,5 +1,6 @@
 #include "plugins.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 #include <string>
@@ -69,6 +70,53 @@ std::vector<std::vector<int>> parse_reads(const Field& f, const SensorType& type
     out.push_back(std::move(idx));
   }
   return out;
+}
+
+// A sensor type's outputs as data, for clients that lay out R and the goal
+// from capabilities: the names of y's components (the type's "outputs" text
+// without its "(angle)" marks) and which are angles, from the type built with
+// its defaults and examples. A type whose stations are a list gives the
+// outputs of one station ("per_station": y repeats them per station).
+json sensor_output_json(const SensorType& t) {
+  ParamMap p;
+  bool per_station = false;
+  for (const ParamSpec& s : t.params) {
+    const std::vector<double>& v = s.default_value.empty() ? s.example : s.default_value;
+    if (v.empty()) continue;
+    ParamValue pv;
+    pv.values = v;
+    if (s.kind == ParamSpec::Kind::kPoints && s.dim > 0) {
+      per_station = true;
+      pv.dim = s.dim;
+      pv.count = static_cast<int>(v.size()) / s.dim;
+    } else if (s.kind == ParamSpec::Kind::kPoint || s.kind == ParamSpec::Kind::kIndices) {
+      pv.dim = static_cast<int>(v.size());
+    }
+    p[s.name] = pv;
+  }
+  std::shared_ptr<const SensorModel> m;
+  if (t.create == nullptr || !t.create(p, m).ok() || !m) return nullptr;
+  const int stations = per_station ? std::max(1, m->num_stations()) : 1;
+  const int per = m->dim() / stations;
+  std::vector<std::string> words;
+  std::size_t at = 0;
+  while (at <= t.outputs.size()) {
+    const std::size_t comma = t.outputs.find(", ", at);
+    std::string w = t.outputs.substr(at, comma == std::string::npos ? std::string::npos : comma - at);
+    if (const std::size_t a = w.find(" (angle)"); a != std::string::npos) w.erase(a);
+    if (per_station && w.size() > 2 && w.compare(w.size() - 2, 2, "_1") == 0) w.erase(w.size() - 2);
+    words.push_back(w);
+    if (comma == std::string::npos) break;
+    at = comma + 2;
+  }
+  json names = json::array();
+  json angles = json::array();
+  for (int i = 0; i < per; ++i) {
+    const bool named = static_cast<int>(words.size()) >= per && words[static_cast<std::size_t>(i)] != "...";
+    names.push_back(named ? words[static_cast<std::size_t>(i)] : "y" + std::to_string(i + 1));
+    angles.push_back(((m->angle_mask() >> i) & 1U) != 0U);
+  }
+  return {{"names", std::move(names)}, {"angles", std::move(angles)}, {"per_station", per_station}};
 }
 
 }  // namespace
@@ -388,6 +436,7 @@ json capabilities() {
     s["min_range"] = t->has_min_range;
     // The output dimension and angle outputs of the type with its default or
     // example parameters (beacons: per station).
+    s["output"] = sensor_output_json(*t);
     sensors.push_back(std::move(s));
   }
   out["sensors"] = std::move(sensors);

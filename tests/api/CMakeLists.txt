@@ -18,6 +18,7 @@ add_executable(efeplan-test-api
   plan_strategy_test.cpp
   error_codes_test.cpp
   plugins_test.cpp
+  capabilities_output_test.cpp
 )
 # The error table's test reads the sources of api/ and server/.
 target_compile_definitions(efeplan-test-api PRIVATE EFEPLAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

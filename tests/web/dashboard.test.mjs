@@ -9,21 +9,18 @@
 // (default ../../web from this file). Screenshots go to tests/web/artifacts/.
 
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
 import { after, before, describe, test } from 'node:test';
 import { fileURLToPath, pathToFileURL } from 'node:url';
 
-const here = path.dirname(fileURLToPath(import.meta.url));
-const serverPath = process.argv[2] || process.env.EFEPLAN_SERVER || '';
-const webRoot = path.resolve(process.env.EFEPLAN_WEB_ROOT || path.join(here, '..', '..', 'web'));
-const chromiumPath = process.env.CHROMIUM || '/usr/bin/chromium';
-const artifacts = path.join(here, 'artifacts');
+import {
+  apiJson, launchBrowser, serverPath, startServer, stopServer, waitHealthy, webRoot,
+} from './harness.mjs';
 
-const STARTUP_MS = 30_000;
-const HEALTH_MS = 15_000;
+const here = path.dirname(fileURLToPath(import.meta.url));
+const artifacts = path.join(here, 'artifacts');
 const ACTION_MS = 30_000;
 
 const AGENT_COLORS = { EFE1: '#E69F00', EFE2: '#0072B2', EFER: '#009E73', EFEU: '#CC79A7', MPC: '#D55E00' };
@@ -41,66 +38,6 @@ function closeArrays(actual, expected, what) {
   expected.forEach((e, i) => close(actual[i], e, `${what}[${i}]`));
 }
 
-// The server prints its address once it listens; be tolerant about the words.
-function findPort(text) {
-  const url = /https?:\/\/(?:127\.0\.0\.1|localhost|\[::1\]|0\.0\.0\.0):(\d{2,5})/.exec(text);
-  if (url) return Number(url[1]);
-  const word = /\bport\b[^0-9\n]{0,4}(\d{2,5})\b/i.exec(text);
-  return word ? Number(word[1]) : null;
-}
-
-function startServer(dbDir, extraArgs = []) {
-  assert.ok(existsSync(serverPath), `no efeplan-server at ${serverPath}`);
-  const env = { ...process.env, EFEPLAN_HOST: '127.0.0.1' };
-  delete env.EFEPLAN_API_KEY;
-  delete env.EFEPLAN_PORT;
-  delete env.EFEPLAN_DB;
-  const proc = spawn(serverPath, ['--port', '0', '--db', path.join(dbDir, 'efeplan.db'), '--web-root', webRoot, ...extraArgs], {
-    env, stdio: ['ignore', 'pipe', 'pipe'],
-  });
-  let output = '';
-  const ready = new Promise((resolve, reject) => {
-    const timer = setTimeout(() => reject(new Error(`efeplan-server printed no port within ${STARTUP_MS} ms:\n${output}`)), STARTUP_MS);
-    const onData = (chunk) => {
-      output += chunk.toString();
-      const port = findPort(output);
-      if (port) { clearTimeout(timer); resolve(port); }
-    };
-    proc.stdout.on('data', onData);
-    proc.stderr.on('data', onData);
-    proc.on('error', (e) => { clearTimeout(timer); reject(e); });
-    proc.on('exit', (code, signal) => { clearTimeout(timer); reject(new Error(`efeplan-server exited (${code ?? signal}) before listening:\n${output}`)); });
-  });
-  return { proc, ready, log: () => output };
-}
-
-async function waitHealthy(base) {
-  const deadline = Date.now() + HEALTH_MS;
-  let last = '';
-  while (Date.now() < deadline) {
-    try {
-      const res = await fetch(`${base}/healthz`, { signal: AbortSignal.timeout(1000) });
-      if (res.ok) return;
-      last = `status ${res.status}`;
-    } catch (e) {
-      last = e.message;
-    }
-    await new Promise((r) => setTimeout(r, 100));
-  }
-  throw new Error(`${base}/healthz did not answer ok within ${HEALTH_MS} ms (${last})`);
-}
-
-async function apiJson(base, method, url, body) {
-  const res = await fetch(`${base}/${url}`, {
-    method,
-    headers: body === undefined ? {} : { 'Content-Type': 'application/json' },
-    body: body === undefined ? undefined : JSON.stringify(body),
-    signal: AbortSignal.timeout(120_000),
-  });
-  const text = await res.text();
-  return { status: res.status, body: text ? JSON.parse(text) : null };
-}
-
 // Per-agent summary objects, whether the server keys them by agent or lists them.
 function summaryByAgent(summary) {
   const out = {};
@@ -113,32 +50,6 @@ function summaryByAgent(summary) {
 // No server named: nothing to test against (skipped). A named server that is
 // not there is a failure, so a broken build never passes as a skip.
 const skipReason = serverPath === '' ? 'no efeplan-server binary given (first argument or EFEPLAN_SERVER)' : false;
-
-async function launchBrowser(profileDir) {
-  let chromium;
-  try {
-    ({ chromium } = await import('playwright-core'));
-  } catch (e) {
-    throw new Error(`playwright-core is not installed in tests/web (run scripts/bootstrap.sh --test, or npm ci in tests/web): ${e.message}`);
-  }
-  assert.ok(existsSync(chromiumPath), `no Chromium at ${chromiumPath} (scripts/bootstrap.sh --test installs Debian's chromium)`);
-  return chromium.launchPersistentContext(profileDir, {
-    executablePath: chromiumPath,
-    headless: true,
-    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
-      '--disable-component-update', '--no-first-run', '--disable-sync'],
-    viewport: { width: 1280, height: 800 },
-    acceptDownloads: true,
-    timeout: STARTUP_MS,
-  });
-}
-
-async function stopServer(server) {
-  if (!server || server.proc.exitCode !== null) return;
-  server.proc.kill('SIGTERM');
-  await Promise.race([new Promise((r) => server.proc.once('exit', r)), new Promise((r) => setTimeout(r, 5000))]);
-  if (server.proc.exitCode === null) server.proc.kill('SIGKILL');
-}
 
 describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
   let server;
@@ -206,7 +117,19 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
   test('the page loads with no console errors and no failed requests, and is keyboard-usable', { timeout: 60_000 }, async () => {
     phase = 'load';
     await page.goto(`${base}/`, { waitUntil: 'load' });
-    await page.waitForFunction(() => window.Plotly && document.querySelector('#plan-plot.js-plotly-plot'));
+    await page.waitForFunction(() => window.Plotly && document.querySelector('#plan-plot.js-plotly-plot') && document.body.dataset.ready === 'true');
+    // No mode bar button uploads anything (Plotly's cloud / Chart Studio
+    // "share"), and every graph offers SVG and CSV exports.
+    const modebar = await page.evaluate(() => {
+      const gd = document.getElementById('plan-plot');
+      return {
+        cloud: gd._context.showSendToCloud,
+        titles: [...gd.querySelectorAll('.modebar-btn')].map((b) => b.getAttribute('data-title')),
+      };
+    });
+    assert.equal(modebar.cloud, false);
+    assert.ok(!modebar.titles.some((t) => /cloud|chart studio|share|edit in/i.test(t || '')), JSON.stringify(modebar.titles));
+    assert.ok(modebar.titles.includes('Download as SVG') && modebar.titles.includes('Download the data as CSV'), JSON.stringify(modebar.titles));
     assert.equal(await page.getAttribute('#tab-plan', 'aria-selected'), 'true');
     // Arrow keys move between the tabs.
     const selected = (tab) => page.waitForFunction((id) => document.getElementById(id).getAttribute('aria-selected') === 'true'
@@ -269,11 +192,23 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
       assert.ok(Math.abs(q - 1) < 1e-6, `ellipse ${k} is the 1-sigma contour (${q})`);
     });
     // The per-step bars and the controls are the API's numbers.
+    // The control bars leave out the constant (D_u / 2) log(2 pi / eta) of
+    // -log N(u | 0, eta^-1 I), which is stated under them: what is left is
+    // (eta / 2) |u|^2 of the planned controls.
+    const eta = request.objective.control_precision;
+    const constant = 0.5 * 2 * (Math.log(2 * Math.PI) - Math.log(eta));
     const bars = await plotData('plan-bars');
-    for (const key of ['risk', 'ambiguity', 'control']) {
+    for (const key of ['risk', 'ambiguity']) {
       const t = bars.find((b) => b.meta && b.meta.kind === `term-${key}`);
       closeArrays(t.y, plan.steps.map((s) => s[key]), `${key} bars`);
     }
+    const ctlBars = bars.find((b) => b.meta && b.meta.kind === 'term-control');
+    closeArrays(ctlBars.y, plan.steps.map((s) => s.control - constant), 'control bars');
+    plan.controls.forEach((u, k) => {
+      const quad = 0.5 * eta * u.reduce((a, v) => a + v * v, 0);
+      assert.ok(Math.abs(ctlBars.y[k] - quad) < 1e-6 * (1 + constant), `control bar ${k}: ${ctlBars.y[k]} vs (eta/2)|u|^2 = ${quad}`);
+    });
+    assert.match(await page.innerText('#plan-control-constant'), new RegExp(constant.toPrecision(5).replace('.', '\\.')));
     const ctl = await plotData('plan-controls');
     for (const c of [0, 1]) {
       const t = ctl.find((b) => b.meta && b.meta.kind === 'plan-control' && b.meta.component === c);
@@ -321,7 +256,8 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     // The form shows the paper's four objectives, bearings unwrapped.
     const checked = await page.$$eval('.field[data-path="/objectives"] input[type="checkbox"]', (boxes) => boxes.filter((b) => b.checked).map((b) => b.value));
     assert.deepEqual(checked.sort(), ['EFE1', 'EFE2', 'EFER', 'EFEU']);
-    assert.equal(await page.locator('#landscape-form').getByLabel('Wrap bearing differences into (-pi, pi]').isChecked(), false);
+    // Angles are wrapped as the API does by default.
+    assert.equal(await page.locator('#landscape-form').getByLabel('Wrap angle differences into (-pi, pi]').isChecked(), true);
     await page.click('#landscape-submit');
     await page.waitForFunction(() => (document.getElementById('landscape-plot').data || []).filter((t) => t.meta && t.meta.kind === 'minimizer').length === 4, null, { timeout: 180_000 });
     const request = JSON.parse(await page.inputValue('#landscape-raw'));
@@ -551,7 +487,7 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
 
     // A covariance that is symmetric but not positive definite.
     await horizon.fill('5');
-    await page.getByLabel('Covariance S0').fill('1 2 0 0\n2 1 0 0\n0 0 1 0\n0 0 0 1');
+    await page.locator('#plan-form').getByLabel('Covariance (4 x 4)').fill('1 2 0 0\n2 1 0 0\n0 0 1 0\n0 0 0 1');
     const bad = JSON.parse(await page.inputValue('#plan-raw'));
     const d2 = await apiJson(base, 'POST', 'v1/plan', bad);
     assert.equal(d2.status, 422);
@@ -599,6 +535,227 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assert.equal((await page.innerText('.field[data-path="/belief/cov"] .field-error')).trim(), '');
     assertClean('recover');
   });
+  test('every sensor of GET /v1/capabilities plans from the form, with exactly its own fields', { timeout: 300_000 }, async () => {
+    phase = 'sensors';
+    await page.click('#tab-plan');
+    await page.click('#plan-reset');
+    await page.click('#plan-clear');
+    const caps = (await apiJson(base, 'GET', 'v1/capabilities')).body;
+    const typeSelect = page.locator('#plan-form .field[data-path="/model/sensor/type"] select');
+    const dynSelect = page.locator('#plan-form .field[data-path="/model/dynamics#choice"] select');
+    // The choices are the server's, none from a list in web/.
+    const offered = await typeSelect.evaluate((s) => [...s.options].map((o) => o.value));
+    assert.deepEqual(offered, caps.sensors.map((t) => t.name));
+    assert.deepEqual(await dynSelect.evaluate((s) => [...s.options].map((o) => o.value)), [...caps.dynamics_presets.map((p) => p.name), 'matrices']);
+    let plans = 0;
+    for (const t of caps.sensors) {
+      const needs3d = t.reads.some((g) => g.dim === 3);
+      const preset = caps.dynamics_presets.find((p) => p.state.position_indices.length === (needs3d ? 3 : 2));
+      await dynSelect.selectOption(preset.name);
+      await typeSelect.selectOption(t.name);
+      const req = JSON.parse(await page.inputValue('#plan-raw'));
+      const s = req.model.sensor;
+      const allowed = new Set(['type', 'R', 'min_range', ...t.parameters.map((p) => p.name), ...t.reads.map((g) => g.parameter)]);
+      assert.deepEqual(Object.keys(s).filter((k) => !allowed.has(k)), [], `${t.name}: fields of another sensor are left in the request`);
+      for (const p of t.parameters.filter((q) => q.required)) assert.ok(s[p.name] !== undefined, `${t.name}: required ${p.name}`);
+      // R and the goal covariance have the sensor's output dimension.
+      const per = t.output.names.length;
+      const dy = t.output.per_station ? per * s.stations.length : per;
+      assert.equal(s.R.length, dy, `${t.name}: R is ${s.R.length} x ${s.R.length}, D_y = ${dy}`);
+      assert.ok(s.R.every((row) => row.length === dy));
+      assert.equal(req.goal.cov.length, dy);
+      assert.equal(req.belief.mean.length, preset.state.dim);
+      assert.equal(req.control_bounds.lower.length, preset.control_dim);
+      // Only the fields of this sensor are visible.
+      const visible = await page.$$eval('#plan-form .field[data-path^="/model/sensor/"]:not([hidden])', (els) => els.map((e) => e.dataset.path.split('/').pop()));
+      assert.deepEqual(visible.filter((k) => !allowed.has(k)), [], `${t.name}: visible fields ${visible}`);
+      await page.click('#plan-submit');
+      plans += 1;
+      await page.waitForFunction((n) => (document.getElementById('plan-plot').data || []).filter((tr) => tr.meta && tr.meta.kind === 'plan-means').length === n
+        || document.getElementById('plan-form-error').hidden === false, plans, { timeout: 120_000 });
+      assert.equal(await page.isHidden('#plan-form-error'), true, `${t.name}: ${await page.innerText('#plan-form-error')}`);
+      // The state labels and every control are plotted.
+      const ctl = await plotData('plan-controls');
+      const comps = new Set(ctl.filter((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === plans).map((d) => d.meta.component));
+      assert.equal(comps.size, preset.control_dim, `${t.name}: ${comps.size} controls plotted`);
+      const meanLabel = await page.locator('#plan-form .field[data-path="/belief/mean"] label').innerText();
+      assert.ok(meanLabel.includes(preset.state.dim === 6 ? 'x1, x2, x3, v1, v2, v3' : 'x1, x2, v1, v2'), meanLabel);
+      if (needs3d) await shot('plan-3d.png');
+    }
+    await dynSelect.selectOption('double_integrator_2d');
+    assertClean('sensors');
+  });
+
+  test('stations, start and goal are placed by clicking and dragging on the plot', { timeout: 180_000 }, async () => {
+    phase = 'placement';
+    await page.click('#tab-plan');
+    await page.click('#plan-reset');
+    await page.click('#plan-clear');
+    await page.locator('#plan-form .field[data-path="/model/sensor/type"] select').selectOption('beacons');
+    let req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.deepEqual(req.model.sensor.stations, [[0, 0]]);
+    // Pixel of a data point on the plan plot, from Plotly's own axes.
+    const pixel = (x, y) => page.evaluate(([px, py]) => {
+      const gd = document.getElementById('plan-plot');
+      const fl = gd._fullLayout;
+      const r = gd.getBoundingClientRect();
+      return [r.left + fl.xaxis._offset + fl.xaxis.l2p(px), r.top + fl.yaxis._offset + fl.yaxis.l2p(py)];
+    }, [x, y]);
+    await page.selectOption('#plan-place', 'station:new');
+    const [cx, cy] = await pixel(1, 0.5);
+    await page.mouse.click(cx, cy);
+    await page.waitForFunction(() => JSON.parse(document.getElementById('plan-raw').value).model.sensor.stations.length === 2);
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    const placed = req.model.sensor.stations[1];
+    assert.ok(Math.abs(placed[0] - 1) < 0.05 && Math.abs(placed[1] - 0.5) < 0.05, `station placed at ${placed}`);
+    assert.equal(req.model.sensor.R.length, 4, 'R grows to 4 x 4 with the second station');
+    assert.equal(req.goal.cov.length, 4, 'so does the goal covariance');
+    assert.equal(await page.inputValue('#plan-place'), 'station:1', 'the new station is the one placed next');
+    // Drag the start from where it is to (-1, -0.5).
+    await page.selectOption('#plan-place', 'start');
+    const [sx, sy] = await pixel(0, -1);
+    const [tx, ty] = await pixel(-1, -0.5);
+    await page.mouse.move(sx, sy);
+    await page.mouse.down();
+    await page.mouse.move((sx + tx) / 2, (sy + ty) / 2, { steps: 4 });
+    await page.mouse.move(tx, ty, { steps: 4 });
+    await page.mouse.up();
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.ok(Math.abs(req.belief.mean[0] + 1) < 0.05 && Math.abs(req.belief.mean[1] + 0.5) < 0.05, `start dragged to ${req.belief.mean}`);
+    const start = (await plotData('plan-plot')).find((d) => d.meta && d.meta.kind === 'start');
+    close(start.x[0], req.belief.mean[0], 'start marker x1');
+    // The goal too, and the field shows it.
+    await page.selectOption('#plan-place', 'goal');
+    const [gx, gy] = await pixel(0.5, 1.5);
+    await page.mouse.click(gx, gy);
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.ok(Math.abs(req.goal.state[0] - 0.5) < 0.05 && Math.abs(req.goal.state[1] - 1.5) < 0.05, `goal at ${req.goal.state}`);
+    assert.match(await page.inputValue('#plan-form .field[data-path="/goal/state"] input'), new RegExp(`^${req.goal.state[0]}, ${req.goal.state[1]}`));
+    await page.selectOption('#plan-place', '');
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => (document.getElementById('plan-plot').data || []).some((t) => t.meta && t.meta.kind === 'plan-means'));
+    assert.equal(await page.isHidden('#plan-form-error'), true, await page.innerText('#plan-form-error'));
+    await shot('plan-placement.png');
+    assertClean('placement');
+  });
+
+  test('the Plan view\'s set-up runs as a Monte Carlo run, and a repetition plays step by step', { timeout: 400_000 }, async () => {
+    phase = 'custom-run';
+    await page.click('#tab-plan');
+    await page.click('#plan-to-run');
+    await page.waitForFunction(() => window.location.hash === '#runs');
+    const presetChoice = page.locator('#run-form .field[data-path="/preset#choice"] select');
+    // Every preset of the API, and a set-up of your own (chosen now).
+    const doc = (await apiJson(base, 'GET', 'v1/openapi.json')).body;
+    const offered = await presetChoice.evaluate((s) => [...s.options].map((o) => o.value));
+    assert.deepEqual(offered, [...doc.components.schemas.RunRequest.properties.preset.enum, 'custom']);
+    assert.equal(await presetChoice.inputValue(), 'custom');
+    await page.getByLabel('Repetitions per agent').fill('2');
+    await page.getByLabel('Steps per trajectory').fill('3');
+    const request = JSON.parse(await page.inputValue('#run-raw'));
+    assert.equal(request.preset, undefined);
+    assert.equal(request.scenario.model.sensor.type, 'beacons', 'the Plan view\'s sensor came along');
+    await page.click('#run-submit');
+    const card = page.locator('.progress-card').first();
+    await card.waitFor();
+    const runId = await card.getAttribute('data-run-id');
+    await page.waitForFunction((id) => {
+      const c = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
+      return c && ['done', 'failed', 'cancelled'].includes(c.dataset.status);
+    }, runId, { timeout: 300_000, polling: 200 });
+    assert.equal(await card.getAttribute('data-status'), 'done', await card.innerText());
+    await card.getByRole('link', { name: 'Open' }).click();
+    await page.waitForFunction(() => (document.getElementById('run-plot').data || []).some((t) => t.meta && t.meta.kind === 'mean-true'));
+    const fig = await plotData('run-plot');
+    assert.equal(fig.filter((d) => d.meta && d.meta.kind === 'station').length, 1);
+    assert.equal(fig.find((d) => d.meta && d.meta.kind === 'station').x.length, 2, 'both stations are drawn');
+    assert.equal(fig.filter((d) => d.meta && d.meta.kind === 'goal').length, 1, 'the goal is marked');
+    // Play repetition 2 of the agent: one trial fetched alone.
+    const agent = await page.inputValue('#run-play-agent');
+    await page.fill('#run-play-rep', '2');
+    const [trialRes] = await Promise.all([
+      page.waitForResponse((r) => r.url().includes('/trajectories?') && r.url().includes('rep=1')),
+      page.click('#run-play-load'),
+    ]);
+    assert.ok(trialRes.url().includes('limit=1'));
+    await page.locator('#run-playback').waitFor({ state: 'visible' });
+    const trial = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(runId)}/trajectories?agent=${encodeURIComponent(agent)}&rep=1`)).body.trajectories[0];
+    assert.equal(await page.getAttribute('#run-play-step', 'max'), String(trial.true_states.length - 1));
+    await page.locator('#run-play-step').fill('2');
+    await page.waitForFunction(() => (document.getElementById('run-playback-plot').data || []).some((t) => t.meta && t.meta.kind === 'playback-planned' && t.meta.step === 2));
+    const pb = await plotData('run-playback-plot');
+    const planned = pb.find((d) => d.meta && d.meta.kind === 'playback-planned');
+    closeArrays(planned.x.slice(1), trial.planned[2].map((m) => m[0]), 'planned horizon x1 at step 2');
+    closeArrays(planned.y.slice(1), trial.planned[2].map((m) => m[1]), 'planned horizon x2 at step 2');
+    const truth = pb.find((d) => d.meta && d.meta.kind === 'playback-true');
+    close(truth.x[0], trial.true_states[2][0], 'true x1 at step 2');
+    const belief = pb.find((d) => d.meta && d.meta.kind === 'playback-estimate');
+    close(belief.y[0], trial.estimates[2].mean[1], 'belief mean x2 at step 2');
+    assert.match(await page.innerText('#run-play-text'), /observation at step 2: range_1 = /);
+    // Play runs to the last step and stops.
+    await page.locator('#run-play-step').fill('0');
+    await page.click('#run-play-button');
+    await page.waitForFunction(() => document.getElementById('run-play-button').textContent === 'Play'
+      && document.getElementById('run-play-step').value === document.getElementById('run-play-step').max, null, { timeout: 20_000 });
+    await shot('run-playback.png');
+    // Export the figure's data as CSV from its mode bar.
+    await page.hover('#run-playback-plot');
+    const [csv] = await Promise.all([page.waitForEvent('download'), page.click('#run-playback-plot .modebar-btn[data-title="Download the data as CSV"]')]);
+    const lines = readFileSync(await csv.path(), 'utf8').trim().split('\n');
+    assert.equal(lines[0], 'trace,kind,index,x,y,z');
+    assert.ok(lines.some((l) => l.includes('playback-planned')), 'the CSV holds the planned horizon');
+    const [svg] = await Promise.all([page.waitForEvent('download'), page.click('#run-playback-plot .modebar-btn[data-title="Download as SVG"]')]);
+    assert.match(readFileSync(await svg.path(), 'utf8').slice(0, 400), /<svg/);
+    await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(runId)}`);
+    assertClean('custom-run');
+  });
+
+  test('the Accuracy view shows the moments of /v1/moments side by side and the error map', { timeout: 300_000 }, async () => {
+    phase = 'accuracy';
+    await page.click('#tab-accuracy');
+    await page.getByLabel('Samples', { exact: true }).fill('20000');
+    await page.click('#accuracy-submit');
+    await page.waitForFunction(() => document.querySelectorAll('#accuracy-error-table tbody tr').length > 0, null, { timeout: 120_000 });
+    const request = JSON.parse(await page.inputValue('#accuracy-raw'));
+    const direct = await apiJson(base, 'POST', 'v1/moments', request);
+    assert.equal(direct.status, 200, JSON.stringify(direct.body));
+    const caps = (await apiJson(base, 'GET', 'v1/capabilities')).body;
+    assert.deepEqual(Object.keys(direct.body.approximations), caps.approximations.map((a) => a.name));
+    for (const [name, a] of Object.entries(direct.body.approximations)) {
+      if (a.failure) continue;
+      close(Number(await page.getAttribute(`#accuracy-error-table tr[data-approximation="${name}"] td[data-metric="kl"]`, 'data-value')), a.error.kl, `${name} KL`);
+      close(Number(await page.getAttribute(`#accuracy-table tr[data-moment="mean/1"] td[data-column="${name}"]`, 'data-value')), a.mean[1], `${name} bearing mean`);
+      close(Number(await page.getAttribute(`#accuracy-table tr[data-moment="cov/0/1"] td[data-column="${name}"]`, 'data-value')), a.cov[0][1], `${name} cov`);
+    }
+    close(Number(await page.getAttribute('#accuracy-table tr[data-moment="ambiguity"] td[data-column="reference"]', 'data-value')), direct.body.reference.ambiguity, 'reference ambiguity');
+    const ell = (await plotData('accuracy-plot')).filter((d) => d.meta && d.meta.kind === 'moment-mean');
+    const refMean = ell.find((d) => d.meta.approximation === 'reference');
+    close(refMean.x[0], direct.body.reference.mean[0], 'reference mean drawn');
+    // The error map: a small grid.
+    await page.locator('#accuracy-map-form').getByLabel('points', { exact: true }).first().fill('9');
+    await page.locator('#accuracy-map-form').getByLabel('points', { exact: true }).nth(1).fill('7');
+    await page.getByLabel('Reference samples per point').fill('500');
+    await page.click('#accuracy-map-submit');
+    await page.waitForFunction(() => (document.getElementById('accuracy-map').data || []).filter((t) => t.meta && t.meta.kind === 'error-map').length > 0, null, { timeout: 180_000 });
+    const mapData = (await plotData('accuracy-map')).filter((d) => d.meta && d.meta.kind === 'error-map');
+    const mapReq = {
+      model: request.model, cov: request.belief.cov, base_state: request.belief.mean, x: { min: -1.5, max: 1.5, n: 9 }, y: { min: -1.5, max: 1.5, n: 7 },
+      values: 'kl_to_reference', objectives: caps.approximations.map((a) => ({ name: a.name, approximation: a.name })), reference: { samples: 500 },
+    };
+    const map = await apiJson(base, 'POST', 'v1/landscape', mapReq);
+    assert.equal(map.status, 200, JSON.stringify(map.body));
+    assert.equal(map.body.values_kind, 'kl_to_reference');
+    assert.equal(mapData.length, caps.approximations.length);
+    for (const t of mapData) {
+      const z = map.body.values[t.meta.objective];
+      z.forEach((col, i) => col.forEach((v, j) => {
+        if (typeof v === 'number' && v > 0) close(t.z[i][j], Math.log10(v), `${t.meta.objective} log10 KL at ${i},${j}`);
+      }));
+    }
+    await shot('accuracy.png');
+    assertClean('accuracy');
+  });
+
 });
 
 describe('efeplan dashboard with an API key', { skip: skipReason }, () => {
@@ -649,9 +806,12 @@ describe('efeplan dashboard with an API key', { skip: skipReason }, () => {
     await page.click('#plan-submit');
     await page.waitForFunction(() => (document.getElementById('plan-plot').data || []).some((t) => t.meta && t.meta.kind === 'plan-means'));
     assert.equal(await dialog.isVisible(), false);
-    // Only the very first request went without the key.
+    // Only the first requests (sent together at start-up, before the one
+    // dialog was answered) went without the key; every later one has it.
     assert.equal(sent[0], '');
-    assert.ok(sent.length > 2 && sent.slice(1).every((h) => h === `Bearer ${key}`), JSON.stringify(sent));
+    const firstKeyed = sent.findIndex((h) => h !== '');
+    assert.ok(firstKeyed >= 1 && firstKeyed <= 3, JSON.stringify(sent));
+    assert.ok(sent.length > firstKeyed + 2 && sent.slice(firstKeyed).every((h) => h === `Bearer ${key}`), JSON.stringify(sent));
     assert.deepEqual(pageErrors, []);
   });
 });

@@ -38,14 +38,16 @@ export function swatch(name) {
   return s;
 }
 
-// The agent an objective object stands for, if any.
-export function objectiveAgent(objective) {
+// The agent an objective object stands for: the named agent, or the agent
+// of GET /v1/capabilities whose objective has the same approximation and
+// ambiguity (ET2 with ambiguity is EFE2), else a name made of the two.
+export function objectiveAgent(objective, caps) {
   if (!objective || typeof objective !== 'object') return 'custom';
   if (typeof objective.agent === 'string') return objective.agent;
-  const approx = objective.approximation || 'ET2';
+  const approx = objective.approximation;
   const amb = objective.ambiguity !== false;
-  if (approx === 'ET1') return amb ? 'EFE1' : 'ET1 risk only';
-  if (approx === 'ET2') return amb ? 'EFE2' : 'EFER';
-  if (approx === 'UT') return amb ? 'EFEU' : 'UT risk only';
+  const match = caps && caps.agents.find((a) => a.objective && a.objective.approximation === approx
+    && (a.objective.ambiguity !== false) === amb);
+  if (match) return match.name;
   return `${approx}${amb ? '' : ' risk only'}`;
 }

@@ -193,17 +193,19 @@ export class RequestForm {
       help = document.createElement('p');
       help.className = 'field-help';
       help.id = helpId;
-      help.textContent = field.help;
+      help.textContent = typeof field.help === 'function' ? '' : field.help;
     }
     const describedBy = [help ? helpId : '', errId].filter(Boolean).join(' ');
-    const entry = { field, wrap, error, inputs: [] };
+    const entry = { field, wrap, error, help, inputs: [], labelNode: null };
+    const labelText = typeof field.label === 'function' ? '' : field.label;
 
     if (field.kind === 'checkset') {
       const fs = document.createElement('fieldset');
       fs.className = 'checkset';
       fs.setAttribute('aria-describedby', describedBy);
       const legend = document.createElement('legend');
-      legend.textContent = field.label;
+      legend.textContent = labelText;
+      entry.labelNode = legend;
       fs.append(legend);
       for (const opt of field.options) {
         const lab = document.createElement('label');
@@ -228,17 +230,21 @@ export class RequestForm {
       box.dataset.path = field.path;
       box.setAttribute('aria-describedby', describedBy);
       box.addEventListener('change', () => this.fromField(entry));
-      lab.append(box, document.createTextNode(` ${field.label}`));
+      const text = document.createTextNode(` ${labelText}`);
+      entry.labelNode = text;
+      lab.append(box, text);
       wrap.append(lab);
       entry.inputs.push(box);
     } else {
       const label = document.createElement('label');
       label.htmlFor = id;
-      label.textContent = field.label;
+      label.textContent = labelText;
+      entry.labelNode = label;
       let input;
       if (field.kind === 'select') {
         input = document.createElement('select');
-        for (const opt of field.options) {
+        const options = field.optional ? [['', field.placeholder || 'server default'], ...field.options] : field.options;
+        for (const opt of options) {
           const o = document.createElement('option');
           const [value, text] = Array.isArray(opt) ? opt : [opt, opt];
           o.value = value;
@@ -284,7 +290,10 @@ export class RequestForm {
       switch (field.kind) {
         case 'checkbox': value = input.checked; break;
         case 'checkset': value = inputs.filter((b) => b.checked).map((b) => b.value); break;
-        case 'select': value = input.value; break;
+        case 'select':
+          value = input.value;
+          if (field.optional && value === '') remove = true;
+          break;
         case 'text':
           value = input.value;
           if (field.optional && value.trim() === '') remove = true;
@@ -388,8 +397,16 @@ export class RequestForm {
   }
 
   updateVisibility() {
-    for (const { field, wrap } of this.controls.values()) {
+    for (const entry of this.controls.values()) {
+      const { field, wrap } = entry;
       wrap.hidden = field.when ? !field.when(this.request) : false;
+      if (wrap.hidden) continue;
+      // Labels and help that depend on the request (dimensions, the sensor's outputs).
+      if (typeof field.label === 'function' && entry.labelNode) {
+        const t = field.label(this.request);
+        entry.labelNode.textContent = field.kind === 'checkbox' ? ` ${t}` : t;
+      }
+      if (typeof field.help === 'function' && entry.help) entry.help.textContent = field.help(this.request);
     }
     // Hide a group whose fields are all hidden.
     for (const fs of this.container.querySelectorAll('fieldset.group')) {

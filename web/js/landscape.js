@@ -1,52 +1,31 @@
 // The Landscape view: the paper's Figure 2. POST /v1/landscape evaluates each
 // objective over a grid of positions at a fixed state covariance; the panels
 // share one colour scale (stated under the plot) and mark their minimisers.
+// The objectives offered are the agents of GET /v1/capabilities that have an
+// approximation (MPC has no risk or ambiguity to map).
 
 import { api, describeError } from './api.js';
 import { AGENT_ORDER, agentColor, swatch } from './colors.js';
-import { RequestForm } from './forms.js';
-import { fmt, quantile } from './geometry.js';
-import { SENSOR_TYPES, goalPosition, stationsOf } from './model.js';
-import { axis, baseLayout, draw } from './plots.js';
+import { loadCapabilities } from './capabilities.js';
+import { RequestForm, getAt } from './forms.js';
+import { fmt } from './geometry.js';
+import { drawMaps, undefinedPoints } from './maps.js';
+import { fitDimensions, goalPosition, modelFields, stationsOf } from './model.js';
+import { apiDefault } from './objective.js';
 import { paperLandscapeRequest } from './presets.js';
+import { placeInto, placementTargets } from './plan.js';
+import { Placer } from './scenario.js';
 
 const objectiveName = (o) => (typeof o === 'string' ? o : (o && (o.name || o.agent)) || 'objective');
-const sensorType = (r) => (r.model && r.model.sensor && r.model.sensor.type) || 'range_bearing';
 
-// Objectives are sent as names ("EFE2") or, when bearings are not wrapped,
-// as {"agent": "EFE2", "wrap_angles": false}; the values come back keyed by name.
+// Objectives are sent as names ("EFE2") or, when angles are not wrapped as
+// the API does by default, as {"agent": "EFE2", "wrap_angles": false}; the
+// values come back keyed by name.
 const objectiveList = (r) => (Array.isArray(r.objectives) ? r.objectives : []);
 const isPlain = (r) => objectiveList(r).some((o) => o && typeof o === 'object' && o.wrap_angles === false);
 const withWrap = (names, plain) => names.map((n) => (plain ? { agent: n, wrap_angles: false } : n));
 
-const FIELDS = [
-  {
-    group: 'Objectives', path: '/objectives', label: 'Objectives to evaluate', kind: 'checkset', options: ['EFE1', 'EFER', 'EFE2', 'EFEU'], swatch,
-    set: (r, names) => { r.objectives = withWrap(names, isPlain(r)); },
-  },
-  {
-    group: 'Objectives', path: '/objectives#wrap_angles', label: 'Wrap bearing differences into (-pi, pi]', kind: 'checkbox',
-    help: 'Off reproduces the paper, whose risk treats the bearing as a plain number.',
-    get: (r) => !isPlain(r),
-    set: (r, wrap) => { r.objectives = withWrap(objectiveList(r).map(objectiveName), !wrap); },
-  },
-  { group: 'State covariance', path: '/cov', label: 'S_t at every grid point (Dx x Dx)', kind: 'matrix' },
-  { group: 'State covariance', path: '/base_state', label: 'Base state (the grid replaces x1, x2)', kind: 'vector', optional: true, placeholder: 'zeros' },
-  { group: 'Grid', path: '/x/min', label: 'x1 from', kind: 'number' },
-  { group: 'Grid', path: '/x/max', label: 'x1 to', kind: 'number' },
-  { group: 'Grid', path: '/x/n', label: 'x1 points', kind: 'int' },
-  { group: 'Grid', path: '/y/min', label: 'x2 from', kind: 'number' },
-  { group: 'Grid', path: '/y/max', label: 'x2 to', kind: 'number' },
-  { group: 'Grid', path: '/y/n', label: 'x2 points', kind: 'int' },
-  { group: 'Sensor', path: '/model/sensor/type', label: 'Sensor', kind: 'select', options: SENSOR_TYPES },
-  { group: 'Sensor', path: '/model/sensor/station', label: 'Station position', kind: 'vector', when: (r) => !['beacons', 'position'].includes(sensorType(r)) },
-  { group: 'Sensor', path: '/model/sensor/stations', label: 'Stations (one per row)', kind: 'matrix', rows: 3, when: (r) => sensorType(r) === 'beacons' },
-  { group: 'Sensor', path: '/model/sensor/R', label: 'R (measurement noise covariance)', kind: 'matrix', rows: 2 },
-  { group: 'Goal prior', path: '/goal/state', label: 'Goal state x*', kind: 'vector', when: (r) => !(r.goal && r.goal.mean !== undefined) },
-  { group: 'Goal prior', path: '/goal/mean', label: 'Goal mean (observation space)', kind: 'vector', when: (r) => Boolean(r.goal && r.goal.mean !== undefined) },
-  { group: 'Goal prior', path: '/goal/cov', label: 'Goal covariance S*', kind: 'matrix', rows: 2 },
-];
-
+export const LANDSCAPE_PATHS = { model: '/model', goal: '/goal', landscapeCov: '/cov', base: '/base_state' };
 
 export class LandscapeView {
   constructor() {
@@ -58,19 +37,73 @@ export class LandscapeView {
     this.style = document.getElementById('landscape-style');
     this.clip = document.getElementById('landscape-clip');
     this.result = null;
+    this.submit.disabled = true;
+    this.ready = loadCapabilities().then((caps) => this.setup(caps)).catch((err) => {
+      this.status.textContent = `Could not load the server's capabilities: ${describeError(err)}`;
+      throw err;
+    });
+  }
+
+  setup(caps) {
+    this.caps = caps;
+    const fit = (r) => fitDimensions(r, caps, LANDSCAPE_PATHS);
+    const mappable = caps.agents.filter((a) => a.objective && a.objective.approximation !== undefined).map((a) => a.name);
+    const wrapDefault = apiDefault(caps, 'ObjectiveExplicit', 'wrap_angles', true);
+    const labels = (r) => caps.stateLabels(getAt(r, '/model/dynamics'));
+    const hasMean = (r) => Boolean(r.goal && r.goal.mean !== undefined);
+    const fields = [
+      {
+        group: 'Objectives', path: '/objectives', label: 'Objectives to evaluate', kind: 'checkset', options: mappable, swatch,
+        set: (r, names) => { r.objectives = withWrap(names, isPlain(r)); },
+      },
+      {
+        group: 'Objectives', path: '/objectives#wrap_angles', label: 'Wrap angle differences into (-pi, pi]', kind: 'checkbox',
+        help: `The API's default is ${wrapDefault ? 'on' : 'off'}; off treats angles as plain numbers, as the paper does.`,
+        get: (r) => !isPlain(r),
+        set: (r, wrap) => { r.objectives = withWrap(objectiveList(r).map(objectiveName), !wrap); },
+      },
+      { group: 'State covariance', path: '/cov', label: (r) => `S_t at every grid point (${labels(r).length} x ${labels(r).length})`, kind: 'matrix' },
+      { group: 'State covariance', path: '/base_state', label: (r) => `Base state (${labels(r).join(', ')}; the grid replaces the position)`, kind: 'vector', optional: true, placeholder: 'zeros' },
+      { group: 'Grid', path: '/x/min', label: 'first position axis from', kind: 'number' },
+      { group: 'Grid', path: '/x/max', label: 'first position axis to', kind: 'number' },
+      { group: 'Grid', path: '/x/n', label: 'points along it', kind: 'int' },
+      { group: 'Grid', path: '/y/min', label: 'second position axis from', kind: 'number' },
+      { group: 'Grid', path: '/y/max', label: 'second position axis to', kind: 'number' },
+      { group: 'Grid', path: '/y/n', label: 'points along it', kind: 'int' },
+      ...modelFields(caps, '/model', fit),
+      { group: 'Goal prior', path: '/goal/state', label: (r) => `Goal state x* (${labels(r).join(', ')})`, kind: 'vector', when: (r) => !hasMean(r) },
+      { group: 'Goal prior', path: '/goal/mean', label: 'Goal mean (observation space)', kind: 'vector', when: hasMean },
+      { group: 'Goal prior', path: '/goal/cov', label: (r) => `Goal covariance S* (${caps.outputDim(r.model.sensor)} x ${caps.outputDim(r.model.sensor)})`, kind: 'matrix', rows: 3 },
+    ];
+    const initial = paperLandscapeRequest();
+    fit(initial);
     this.form = new RequestForm({
       prefix: 'landscape',
       container: document.getElementById('landscape-fields'),
       raw: document.getElementById('landscape-raw'),
       rawError: document.getElementById('landscape-raw-error'),
       formError: document.getElementById('landscape-form-error'),
-      fields: FIELDS,
-      initial: paperLandscapeRequest(),
+      fields,
+      initial,
+      onChange: () => { this.placer.fill(); this.render(); },
+    });
+    this.placer = new Placer({
+      plot: this.plot,
+      select: document.getElementById('landscape-place'),
+      targets: () => placementTargets(caps, this.form.request, { start: false }),
+      place: (id, p, { final }) => {
+        const now = placeInto(caps, this.form.request, id, p, { fit, starts: [] });
+        this.form.refresh();
+        if (final) this.form.onChange(this.form.request); else this.render();
+        return now;
+      },
+      onMode: () => this.render(),
     });
     document.getElementById('landscape-form').addEventListener('submit', (ev) => { ev.preventDefault(); this.run(); });
-    document.getElementById('landscape-reset').addEventListener('click', () => this.form.set(paperLandscapeRequest()));
+    document.getElementById('landscape-reset').addEventListener('click', () => { const r = paperLandscapeRequest(); fit(r); this.form.set(r); });
     this.style.addEventListener('change', () => this.render());
     this.clip.addEventListener('change', () => this.render());
+    this.submit.disabled = false;
   }
 
   show() {}
@@ -81,6 +114,7 @@ export class LandscapeView {
     this.form.clearErrors();
     this.submit.disabled = true;
     this.status.textContent = 'Evaluating the grid…';
+    this.status.classList.add('busy');
     const started = performance.now();
     try {
       const response = await api('POST', 'v1/landscape', request);
@@ -93,6 +127,7 @@ export class LandscapeView {
       this.form.showApiError(err);
       if (!err.path) this.form.showFormError(describeError(err));
     } finally {
+      this.status.classList.remove('busy');
       this.submit.disabled = false;
     }
   }
@@ -107,82 +142,28 @@ export class LandscapeView {
   }
 
   render() {
-    if (!this.result) return;
+    if (!this.result || !this.form) return;
+    const caps = this.caps;
     const { request, response } = this.result;
     const names = this.names();
-    const all = names.map((n) => response.values[n]);
-    const zmin = quantile(all, 0);
     const pct = Number(this.clip.value);
-    const zmax = quantile(all, pct / 100);
-    const cols = names.length > 1 ? 2 : 1;
-    const rows = Math.ceil(names.length / cols);
     const style = this.style.value;
-    const stations = stationsOf(request.model);
-    const goal = goalPosition(request);
-    const traces = [];
-    const layout = baseLayout({
-      grid: { rows, columns: cols, pattern: 'independent', xgap: 0.14, ygap: 0.16 },
-      coloraxis: {
-        cmin: zmin, cmax: zmax, colorscale: 'Viridis',
-        colorbar: { title: { text: 'EFE (nats)', side: 'right' }, thickness: 14, len: 0.9 },
-      },
-      showlegend: false,
-      annotations: [],
-      margin: { l: 56, r: 16, t: 36, b: 44 },
+    // Markers of the form's set-up, which placement on the plot edits.
+    const shownReq = this.form.request;
+    const stations = stationsOf(caps, shownReq.model);
+    const goal = goalPosition(caps, shownReq, shownReq.model);
+    const labels = caps.stateLabels(request.model.dynamics);
+    const pos = caps.layout(request.model.dynamics).position;
+    const { zmin, zmax } = drawMaps(this.plot, {
+      names, values: response.values, x: response.x, y: response.y, stations, goal, minimizers: response.minimizers,
+      colorTitle: 'EFE (nats)', clipPct: pct, style, labels: [labels[pos[0]], labels[pos[1]]], placing: this.placer.active(),
     });
-    names.forEach((name, k) => {
-      const ax = k === 0 ? '' : String(k + 1);
-      const xa = `x${ax}`;
-      const ya = `y${ax}`;
-      const z = response.values[name];
-      const base = {
-        x: response.x, y: response.y, z, transpose: true, coloraxis: 'coloraxis', xaxis: xa, yaxis: ya, name,
-        hovertemplate: `${name}<br>x1 %{x:.3f}, x2 %{y:.3f}<br>%{z:.5g}<extra></extra>`,
-        meta: { kind: 'landscape', objective: name },
-      };
-      traces.push(style === 'contour'
-        ? {
-          // Levels over the shared colour range, so every panel has the same lines.
-          ...base, type: 'contour', autocontour: false,
-          contours: { coloring: 'heatmap', showlines: true, start: zmin, end: zmax, size: (zmax - zmin) / 20 || 1 },
-          line: { width: 0.6, color: 'rgba(255,255,255,0.55)' },
-        }
-        : { ...base, type: 'heatmap', zsmooth: false });
-      if (stations.length) {
-        traces.push({
-          type: 'scatter', mode: 'markers', xaxis: xa, yaxis: ya, x: stations.map((s) => s[0]), y: stations.map((s) => s[1]),
-          marker: { symbol: 'square', size: 9, color: '#ffffff', line: { color: '#1f2328', width: 1.5 } },
-          hovertemplate: 'station<extra></extra>', meta: { kind: 'station', objective: name },
-        });
-      }
-      if (goal) {
-        traces.push({
-          type: 'scatter', mode: 'markers', xaxis: xa, yaxis: ya, x: [goal[0]], y: [goal[1]],
-          marker: { symbol: 'star', size: 12, color: '#ffffff', line: { color: '#1f2328', width: 1.5 } },
-          hovertemplate: 'goal<extra></extra>', meta: { kind: 'goal', objective: name },
-        });
-      }
-      const m = response.minimizers && response.minimizers[name];
-      if (m) {
-        traces.push({
-          type: 'scatter', mode: 'markers', xaxis: xa, yaxis: ya, x: [m.x], y: [m.y],
-          marker: { symbol: 'x-thin', size: 14, color: '#ff2d55', line: { color: '#ff2d55', width: 3 } },
-          hovertemplate: `${name} minimiser (%{x:.4g}, %{y:.4g})<br>value ${fmt(m.value, 6)}<extra></extra>`,
-          meta: { kind: 'minimizer', objective: name, value: m.value },
-        });
-      }
-      layout[`xaxis${ax}`] = axis('x1', { range: [response.x[0], response.x[response.x.length - 1]], mirror: true, constrain: 'domain' });
-      layout[`yaxis${ax}`] = axis('x2', { range: [response.y[0], response.y[response.y.length - 1]], scaleanchor: xa, scaleratio: 1, constrain: 'domain' });
-      layout.annotations.push({
-        text: `<span style="color:${agentColor(name)}">■</span> <b>${name}</b>`, showarrow: false,
-        xref: `${xa} domain`, yref: `${ya} domain`, x: 0, y: 1.0, xanchor: 'left', yanchor: 'bottom', font: { size: 14 },
-      });
-    });
-    draw(this.plot, traces, layout);
     const clipped = pct < 100 ? `values above it are drawn at the top colour; the ${pct}th percentile` : 'the maximum';
     const lines = style === 'contour' ? ` Contour lines every ${fmt((zmax - zmin) / 20, 3)} nats.` : '';
+    const changed = JSON.stringify({ m: shownReq.model, g: shownReq.goal }) !== JSON.stringify({ m: request.model, g: request.goal })
+      ? ' The markers show the form\'s set-up, which has changed since: press Draw landscape to evaluate it.' : '';
     this.caption.textContent = `Shared colour scale for all ${names.length} panels (Viridis): from ${fmt(zmin, 5)} (the smallest value of any panel) to ${fmt(zmax, 5)} nats (${clipped} of all values). `
-      + `Red crosses mark each objective's minimiser; the white square is the station and the white star the goal. Evaluated at S_t from the form, R = ${JSON.stringify(request.model.sensor.R)}.${lines}`;
+      + `Red crosses mark each objective's minimiser; white squares are the stations and the white star the goal. Evaluated at S_t from the form, R = ${JSON.stringify(request.model.sensor.R)}.${lines}${changed}`;
     this.renderTable(names);
   }
 
@@ -191,11 +172,9 @@ export class LandscapeView {
     this.tableBody.textContent = '';
     for (const name of names) {
       const m = (response.minimizers || {})[name];
-      let undefinedPoints = 0;
-      for (const col of response.values[name]) for (const v of col) if (v === null || !Number.isFinite(v)) undefinedPoints++;
       const tr = document.createElement('tr');
       tr.dataset.objective = name;
-      const cells = [name, m ? fmt(m.x, 5) : '—', m ? fmt(m.y, 5) : '—', m ? fmt(m.value, 6) : '—', String(undefinedPoints)];
+      const cells = [name, m ? fmt(m.x, 5) : '—', m ? fmt(m.y, 5) : '—', m ? fmt(m.value, 6) : '—', String(undefinedPoints(response.values[name]))];
       cells.forEach((text, i) => {
         const td = document.createElement(i === 0 ? 'th' : 'td');
         if (i === 0) { td.scope = 'row'; const s = document.createElement('span'); s.className = 'swatch'; s.style.background = agentColor(name); td.append(s, ` ${text}`); } else { td.textContent = text; td.className = 'num'; }

@@ -10,26 +10,26 @@ export const paperModel = () => ({
 
 // First planning step of the experiment: belief m0 = x0 = [0, -1, 0, 0],
 // S0 = 0.5 I; goal prior at g(x*) with x* = [0, 1, 0, 0], S* = 0.5 I;
-// eta = 1e-8; horizon 5; controls in [-1, 1]. The paper's risk treats the
-// bearing as a plain number, so angles are not wrapped.
+// eta = 1e-8; horizon 5; controls in [-1, 1]. Angles are wrapped as the
+// API does by default (the form's checkbox unwraps them as the paper does).
 export const paperPlanRequest = () => ({
   model: paperModel(),
   belief: { mean: [0, -1, 0, 0], cov: eye(4, 0.5) },
   goal: { state: [0, 1, 0, 0], cov: eye(2, 0.5) },
-  objective: { approximation: 'ET2', ambiguity: true, control_precision: 1e-8, wrap_angles: false },
+  objective: { approximation: 'ET2', ambiguity: true, control_precision: 1e-8 },
   horizon: 5,
   control_bounds: { lower: [-1, -1], upper: [1, 1] },
 });
 
-// Figure 2: S_t = I over a 100 x 100 grid of positions, bearings as plain
-// numbers as in the paper.
+// Figure 2: S_t = I over a 100 x 100 grid of positions (bearing differences
+// wrapped, the API's default; the paper's plain numbers are one checkbox away).
 export const paperLandscapeRequest = () => ({
   model: paperModel(),
   goal: { state: [0, 1, 0, 0], cov: eye(2, 0.5) },
   cov: eye(4, 1),
   x: { min: -1.5, max: 1.5, n: 100 },
   y: { min: -0.8, max: 2.2, n: 100 },
-  objectives: ['EFE1', 'EFER', 'EFE2', 'EFEU'].map((agent) => ({ agent, wrap_angles: false })),
+  objectives: ['EFE1', 'EFER', 'EFE2', 'EFEU'],
 });
 
 export const paperRunRequest = () => ({
@@ -41,3 +41,11 @@ export const paperRunRequest = () => ({
 });
 
 export { eye };
+
+// The Accuracy view's start: the paper's sensor, a belief 1 unit from the
+// station with S = 0.5 I (where ET1 and the reference visibly disagree).
+export const paperMomentsRequest = () => ({
+  model: paperModel(),
+  belief: { mean: [0, -1, 0, 0], cov: eye(4, 0.5) },
+  reference: { samples: 200000, seed: 1 },
+});

@@ -1,0 +1,302 @@
+// The Runs view's list page: the stored runs (GET /v1/runs, newest first,
+// paged, refreshed while one is running), the form that starts a run
+// (POST /v1/runs) with every preset of the API or a set-up of your own, and
+// a progress card per started run with the time left.
+
+import { api, describeError } from './api.js';
+import { swatch } from './colors.js';
+import { RequestForm, getAt } from './forms.js';
+import { fitDimensions, modelFields } from './model.js';
+import { apiDefault } from './objective.js';
+import { beliefGoalFields, boundsFields } from './plan.js';
+import { paperPlanRequest } from './presets.js';
+import { Eta, TERMINAL, formatDate, progressOf, runAgents, runName, runReps, shortId } from './run-data.js';
+
+const PAGE = 10;
+const POLL_MS = 500;
+export const CUSTOM = 'custom';
+
+export const RUN_PATHS = {
+  model: '/scenario/model', mean: '/scenario/initial_belief/mean', cov: '/scenario/initial_belief/cov',
+  goal: '/scenario/goal', bounds: '/scenario/control_bounds', initial: '/scenario/initial_state',
+};
+
+// A set-up of your own starts from the paper's first step.
+function customScenario() {
+  const p = paperPlanRequest();
+  return { model: p.model, initial_state: p.belief.mean.slice(), initial_belief: p.belief, goal: p.goal, horizon: p.horizon, steps: 30, control_bounds: p.control_bounds };
+}
+
+export function agentTags(names) {
+  return names.map((a) => {
+    const w = document.createElement('span');
+    w.className = 'agent-tag';
+    w.append(swatch(a), ` ${a}`);
+    return w;
+  });
+}
+
+export function statusBadge(status) {
+  const s = document.createElement('span');
+  s.className = `badge badge-${status || 'unknown'}`;
+  s.textContent = status || 'unknown';
+  return s;
+}
+
+export class RunList {
+  constructor({ caps, initial }) {
+    this.caps = caps;
+    this.tableBody = document.querySelector('#runs-table tbody');
+    this.empty = document.getElementById('runs-empty');
+    this.pageLabel = document.getElementById('runs-page');
+    this.prev = document.getElementById('runs-prev');
+    this.next = document.getElementById('runs-next');
+    this.progressList = document.getElementById('run-progress-list');
+    this.status = document.getElementById('run-status');
+    this.offset = 0;
+    this.total = null;
+    this.active = false;
+    this.tracked = new Map();   // run id -> progress card state
+    this.details = new Map();   // run id -> its record, once it ended
+
+    const fit = (r) => { if (r.scenario && r.scenario.model && r.scenario.model.dynamics) fitDimensions(r, caps, RUN_PATHS); };
+    const custom = (r) => r.preset === undefined;
+    const inCustom = (f) => ({ ...f, when: (r) => custom(r) && (f.when ? f.when(r) : true) });
+    const agentNames = caps.agents.map((a) => a.name);
+    const warm = caps.schemas.RunScenario && caps.schemas.RunScenario.properties.warm_start;
+    const fields = [
+      { path: '/name', label: 'Name', kind: 'text', optional: true, placeholder: 'the preset\'s name' },
+      {
+        path: '/preset#choice', aliases: ['/preset'], label: 'Set-up', kind: 'select',
+        options: [...caps.runPresets.map((p) => [p, `${p}: ${caps.runPresetDescription(p)}`]), [CUSTOM, 'your own set-up (below, or from the Plan view)']],
+        get: (r) => r.preset ?? CUSTOM,
+        set: (r, v) => {
+          const keep = r.scenario ? { steps: r.scenario.steps, horizon: r.scenario.horizon } : {};
+          if (v === CUSTOM) {
+            delete r.preset;
+            r.scenario = { ...customScenario(), ...Object.fromEntries(Object.entries(keep).filter(([, x]) => x !== undefined)) };
+          } else {
+            r.preset = v;
+            r.scenario = Object.fromEntries(Object.entries(keep).filter(([, x]) => x !== undefined));
+            if (Object.keys(r.scenario).length === 0) delete r.scenario;
+          }
+          if (!Array.isArray(r.agents) || r.agents.length === 0) r.agents = [agentNames[0]];
+        },
+      },
+      {
+        path: '/agents', label: 'Agents', kind: 'checkset', options: agentNames, swatch,
+        // Agents given as objects (from the Plan view) stay unless unticked.
+        set: (r, names) => {
+          const old = Array.isArray(r.agents) ? r.agents : [];
+          const objs = new Map(old.filter((a) => a && typeof a === 'object').map((a) => [a.name, a]));
+          const others = old.filter((a) => a && typeof a === 'object' && !agentNames.includes(a.name));
+          r.agents = [...others, ...names.map((n) => objs.get(n) || n)];
+          if (r.agents.length === 0) delete r.agents;
+        },
+      },
+      { path: '/repetitions', label: 'Repetitions per agent', kind: 'int', optional: true, placeholder: `default ${apiDefault(caps, 'RunRequest', 'repetitions', '')}` },
+      { path: '/seed', label: 'Seed', kind: 'int', optional: true, placeholder: `default ${apiDefault(caps, 'RunRequest', 'seed', '')}` },
+      { path: '/scenario/steps', label: 'Steps per trajectory', kind: 'int', optional: true, placeholder: 'from the preset' },
+      { path: '/scenario/horizon', label: 'Planning horizon', kind: 'int', optional: true, placeholder: 'from the preset' },
+      ...modelFields(caps, '/scenario/model', fit).map(inCustom),
+      inCustom({ group: 'True start', path: '/scenario/initial_state', label: (r) => `x_0 of the true system (${caps.stateLabels(getAt(r, '/scenario/model/dynamics')).join(', ')})`, kind: 'vector' }),
+      ...beliefGoalFields(caps, { model: '/scenario/model', mean: '/scenario/initial_belief/mean', cov: '/scenario/initial_belief/cov', goal: '/scenario/goal', beliefGroup: 'Initial belief' }).map(inCustom),
+      ...boundsFields(caps, { model: '/scenario/model', bounds: '/scenario/control_bounds', group: 'Controls' }).map(inCustom),
+      ...(warm ? [inCustom({ group: 'Controls', path: '/scenario/warm_start', label: 'Warm start of each step\'s plan', kind: 'select', optional: true, options: warm.enum, placeholder: `default ${warm.default}` })] : []),
+    ];
+    this.form = new RequestForm({
+      prefix: 'run',
+      container: document.getElementById('run-fields'),
+      raw: document.getElementById('run-raw'),
+      rawError: document.getElementById('run-raw-error'),
+      formError: document.getElementById('run-form-error'),
+      fields,
+      initial,
+    });
+    document.getElementById('run-form').addEventListener('submit', (ev) => { ev.preventDefault(); this.start(); });
+    document.getElementById('runs-refresh').addEventListener('click', () => this.load());
+    this.prev.addEventListener('click', () => { this.offset = Math.max(0, this.offset - PAGE); this.load(); });
+    this.next.addEventListener('click', () => { this.offset += PAGE; this.load(); });
+  }
+
+  stop() { clearTimeout(this.timer); }
+
+  async load() {
+    clearTimeout(this.timer);
+    // Only the newest request draws: an older answer (another page, or an
+    // auto-refresh still on its way) is dropped.
+    const seq = (this.seq = (this.seq || 0) + 1);
+    try {
+      const d = await api('GET', `v1/runs?limit=${PAGE}&offset=${this.offset}`);
+      if (seq !== this.seq) return;
+      const runs = d.runs || [];
+      this.total = typeof d.total === 'number' ? d.total : null;
+      if (runs.length === 0 && this.offset > 0 && (this.total === null || this.offset >= this.total)) {
+        this.offset = Math.max(0, this.offset - PAGE);
+        if (this.total !== 0) { this.load(); return; }
+      }
+      this.render(runs);
+      this.fillDetails(runs);
+      if (this.active && runs.some((r) => !TERMINAL.has(r.status))) this.timer = setTimeout(() => this.load(), 2000);
+    } catch (err) {
+      if (seq === this.seq) this.status.textContent = `Could not list the runs: ${describeError(err)}`;
+    }
+  }
+
+  // A list entry without agents or repetitions takes them from the run's record.
+  async fillDetails(runs) {
+    const need = runs.filter((r) => runAgents(r).length === 0 || runReps(r) === '');
+    await Promise.all(need.map(async (r) => {
+      let d = this.details.get(r.id);
+      if (!d) {
+        try { d = await api('GET', `v1/runs/${encodeURIComponent(r.id)}`); } catch { return; }
+        if (TERMINAL.has(d.status)) this.details.set(r.id, d);
+      }
+      const tr = [...this.tableBody.querySelectorAll('tr')].find((row) => row.dataset.runId === String(r.id));
+      if (!tr) return;
+      const agentsCell = tr.querySelector('td.agents');
+      if (agentsCell && agentsCell.childElementCount === 0) agentsCell.append(...agentTags(runAgents(d)));
+      const repsCell = tr.querySelector('td.reps');
+      if (repsCell && !repsCell.textContent) repsCell.textContent = String(runReps(d));
+    }));
+  }
+
+  render(runs) {
+    this.tableBody.textContent = '';
+    this.empty.hidden = runs.length > 0 || this.offset > 0;
+    for (const run of runs) {
+      const tr = document.createElement('tr');
+      tr.dataset.runId = String(run.id);
+      const name = document.createElement('th');
+      name.scope = 'row';
+      const link = document.createElement('a');
+      link.href = `#runs/${encodeURIComponent(run.id)}`;
+      link.textContent = runName(run);
+      name.append(link);
+      const idSpan = document.createElement('span');
+      idSpan.className = 'muted';
+      idSpan.textContent = ` ${shortId(run.id)}`;
+      idSpan.title = `run id ${run.id}`;
+      name.append(idSpan);
+      tr.append(name);
+      const td = (content, cls) => {
+        const c = document.createElement('td');
+        if (content instanceof Node) c.append(content); else c.textContent = content;
+        if (cls) c.className = cls;
+        tr.append(c);
+        return c;
+      };
+      td(formatDate(run.created_at));
+      td(statusBadge(run.status));
+      td('', 'agents').append(...agentTags(runAgents(run)));
+      td(String(runReps(run)), 'num reps');
+      const { completed, total } = progressOf(run);
+      const prog = document.createElement('progress');
+      prog.max = Math.max(1, total);
+      prog.value = Math.min(completed, Math.max(1, total));
+      prog.setAttribute('aria-label', `Progress of ${runName(run)}`);
+      const cell = td(prog, 'progress-cell');
+      cell.append(` ${completed}/${total}`);
+      const open = document.createElement('a');
+      open.href = `#runs/${encodeURIComponent(run.id)}`;
+      open.className = 'button small';
+      open.textContent = 'Open';
+      open.setAttribute('aria-label', `Open run ${runName(run)}`);
+      td(open, 'actions');
+      this.tableBody.append(tr);
+    }
+    const page = Math.floor(this.offset / PAGE) + 1;
+    const pages = this.total !== null ? Math.max(1, Math.ceil(this.total / PAGE)) : null;
+    this.pageLabel.textContent = pages ? `page ${page} of ${pages} (${this.total} runs)` : `page ${page}`;
+    this.prev.disabled = this.offset === 0;
+    this.next.disabled = this.total !== null ? this.offset + PAGE >= this.total : runs.length < PAGE;
+  }
+
+  async start() {
+    const request = this.form.value();
+    if (!request) return;
+    this.form.clearErrors();
+    const submit = document.getElementById('run-submit');
+    submit.disabled = true;
+    this.status.textContent = 'Submitting…';
+    try {
+      const d = await api('POST', 'v1/runs', request);
+      this.status.textContent = `Run ${shortId(d.id)} started.`;
+      this.track(d.id, request.name || request.preset || 'run');
+      this.offset = 0;
+      this.load();
+    } catch (err) {
+      this.status.textContent = 'The run was not started.';
+      this.form.showApiError(err);
+      if (!err.path) this.form.showFormError(describeError(err));
+    } finally {
+      submit.disabled = false;
+    }
+  }
+
+  // A progress card for a started run, polled until the run ends: its
+  // status as the server says it, repetitions done and the time left.
+  track(id, name) {
+    const card = document.createElement('div');
+    card.className = 'progress-card';
+    card.dataset.runId = String(id);
+    const barId = `run-progress-${String(id).replace(/[^a-zA-Z0-9_-]/g, '_')}`;
+    const label = document.createElement('label');
+    label.htmlFor = barId;
+    label.textContent = `${name} (${shortId(id)})`;
+    label.title = `run id ${id}`;
+    const bar = document.createElement('progress');
+    bar.id = barId;
+    bar.max = 1;
+    bar.value = 0;
+    const text = document.createElement('span');
+    text.className = 'progress-text';
+    text.textContent = 'submitted';
+    const open = document.createElement('a');
+    open.href = `#runs/${encodeURIComponent(id)}`;
+    open.className = 'button small';
+    open.textContent = 'Open';
+    const close = document.createElement('button');
+    close.type = 'button';
+    close.className = 'small subtle';
+    close.textContent = 'Dismiss';
+    close.setAttribute('aria-label', `Dismiss the progress of run ${id}`);
+    const entry = { card, bar, text, timer: null, errors: 0, stopped: false, eta: new Eta() };
+    close.addEventListener('click', () => { clearTimeout(entry.timer); entry.stopped = true; card.remove(); this.tracked.delete(id); });
+    card.append(label, bar, text, open, close);
+    this.progressList.prepend(card);
+    this.tracked.set(id, entry);
+    const poll = async () => {
+      if (entry.stopped) return;
+      try {
+        const run = await api('GET', `v1/runs/${encodeURIComponent(id)}`);
+        entry.errors = 0;
+        const { completed, total } = progressOf(run);
+        entry.eta.add(completed, total, run.status);
+        bar.max = Math.max(1, total);
+        bar.value = Math.min(completed, bar.max);
+        card.dataset.status = run.status;
+        const why = run.error && run.status !== 'done' ? ` (${run.error})` : '';
+        const left = run.status === 'running' ? `, ${entry.eta.text()}` : '';
+        text.textContent = `${run.status}: ${completed} of ${total} repetitions${left}${why}`;
+        if (TERMINAL.has(run.status)) {
+          if (run.status === 'done') bar.value = bar.max;
+          if (this.active) this.load();
+          return;
+        }
+      } catch (err) {
+        entry.errors += 1;
+        if (err.status === 404) { text.textContent = 'deleted'; card.dataset.status = 'deleted'; return; }
+        text.textContent = `could not read the progress: ${describeError(err)}`;
+        if (entry.errors >= 10) return;
+      }
+      entry.timer = setTimeout(poll, POLL_MS);
+    };
+    poll();
+  }
+
+  forget(id) {
+    const entry = this.tracked.get(id);
+    if (entry) { entry.stopped = true; clearTimeout(entry.timer); entry.card.remove(); this.tracked.delete(id); }
+  }
+}
