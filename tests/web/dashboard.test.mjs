@@ -626,10 +626,10 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     close(start.x[0], req.belief.mean[0], 'start marker x1');
     // The goal too, and the field shows it.
     await page.selectOption('#plan-place', 'goal');
-    const [gx, gy] = await pixel(0.5, 1.5);
+    const [gx, gy] = await pixel(0.5, 0.8);
     await page.mouse.click(gx, gy);
     req = JSON.parse(await page.inputValue('#plan-raw'));
-    assert.ok(Math.abs(req.goal.state[0] - 0.5) < 0.05 && Math.abs(req.goal.state[1] - 1.5) < 0.05, `goal at ${req.goal.state}`);
+    assert.ok(Math.abs(req.goal.state[0] - 0.5) < 0.05 && Math.abs(req.goal.state[1] - 0.8) < 0.05, `goal at ${req.goal.state}`);
     assert.match(await page.inputValue('#plan-form .field[data-path="/goal/state"] input'), new RegExp(`^${req.goal.state[0]}, ${req.goal.state[1]}`));
     await page.selectOption('#plan-place', '');
     await page.click('#plan-submit');

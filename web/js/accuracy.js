@@ -7,7 +7,7 @@
 // "kl_to_reference") shows where over the plane each approximation is wrong.
 
 import { api, describeError } from './api.js';
-import { agentColor, swatch } from './colors.js';
+import { approximationColors, swatch } from './colors.js';
 import { loadCapabilities } from './capabilities.js';
 import { RequestForm, getAt } from './forms.js';
 import { ellipsePoints, fmt } from './geometry.js';
@@ -46,13 +46,16 @@ export class AccuracyView {
 
   setup(caps) {
     this.caps = caps;
+    this.colors = approximationColors(caps);
+    const colorOf = (n) => this.colors[n] || '#7F7F7F';
+    this.colorOf = colorOf;
     const fit = (r) => fitDimensions(r, caps, ACCURACY_PATHS);
     const names = caps.approximations.map((a) => a.name);
     const listed = (r) => (Array.isArray(r.approximations) ? r.approximations : names);
     const labels = (r) => caps.stateLabels(getAt(r, '/model/dynamics'));
     const fields = [
       {
-        group: 'Approximations', path: '/approximations', label: 'Approximations to compare', kind: 'checkset', options: names, swatch,
+        group: 'Approximations', path: '/approximations', label: 'Approximations to compare', kind: 'checkset', options: names, swatch: (n) => swatch(n, colorOf(n)),
         set: (r, v) => {
           if (v.length === names.length) delete r.approximations; else r.approximations = v;
           // A parameter block of an approximation that is not listed is refused: drop it.
@@ -182,7 +185,7 @@ export class AccuracyView {
       const th = document.createElement('th');
       th.scope = 'col';
       th.className = 'num';
-      if (c === REFERENCE) th.textContent = 'reference ± s.e.'; else th.append(swatch(c), ` ${c}`);
+      if (c === REFERENCE) th.textContent = 'reference ± s.e.'; else th.append(swatch(c, this.colorOf(c)), ` ${c}`);
       hr.append(th);
     }
     thead.append(hr);
@@ -225,7 +228,7 @@ export class AccuracyView {
       tr.dataset.approximation = name;
       const th = document.createElement('th');
       th.scope = 'row';
-      th.append(swatch(name), ` ${name}`);
+      th.append(swatch(name, this.colorOf(name)), ` ${name}`);
       tr.append(th);
       if (a.failure) {
         const td = document.createElement('td');
@@ -256,7 +259,7 @@ export class AccuracyView {
     const entries = [[REFERENCE, ref], ...Object.entries(response.approximations).filter(([, a]) => !a.failure)];
     if (outs.length >= 2) {
       for (const [name, m] of entries) {
-        const color = name === REFERENCE ? REF_COLOR : agentColor(name);
+        const color = name === REFERENCE ? REF_COLOR : this.colorOf(name);
         const e = ellipsePoints([m.mean[0], m.mean[1]], [[m.cov[0][0], m.cov[0][1]], [m.cov[1][0], m.cov[1][1]]]);
         traces.push({
           type: 'scatter', mode: 'lines', name, x: e.x, y: e.y,
@@ -283,7 +286,7 @@ export class AccuracyView {
         const s = sds[k];
         traces.push({
           type: 'scatter', mode: 'lines', name, x: xs, y: xs.map((x) => Math.exp(-0.5 * ((x - m.mean[0]) / s) ** 2) / (s * Math.sqrt(2 * Math.PI))),
-          line: { color: name === REFERENCE ? REF_COLOR : agentColor(name), width: name === REFERENCE ? 3 : 2, dash: name === REFERENCE ? 'solid' : 'dash' },
+          line: { color: name === REFERENCE ? REF_COLOR : this.colorOf(name), width: name === REFERENCE ? 3 : 2, dash: name === REFERENCE ? 'solid' : 'dash' },
           meta: { kind: 'moment-density', approximation: name },
         });
       });
@@ -323,6 +326,7 @@ export class AccuracyView {
     try {
       const response = await api('POST', 'v1/landscape', request);
       this.mapResult = { request, response };
+      this.mapPlot.closest('figure').hidden = false;
       const n = response.x.length * response.y.length;
       this.mapStatus.textContent = `${Object.keys(response.values).length} approximations over ${n} points in ${(performance.now() - started).toFixed(0)} ms.`;
       this.renderMap();
@@ -353,7 +357,7 @@ export class AccuracyView {
     const { zmin, zmax } = drawMaps(this.mapPlot, {
       names, values: response.values, x: response.x, y: response.y, stations: stationsOf(caps, request.model),
       goal: goalPosition(caps, request, request.model), colorTitle: log ? 'log10 KL (nats)' : 'KL (nats)', clipPct: 95,
-      labels: [labels[pos[0]], labels[pos[1]]], colorscale: 'Magma', kind: 'error-map', log,
+      labels: [labels[pos[0]], labels[pos[1]]], colorscale: 'Magma', kind: 'error-map', log, colorOf: this.colorOf,
     });
     const bad = names.map((n) => `${n}: ${undefinedPoints(response.values[n])}`).join(', ');
     document.getElementById('accuracy-map-caption').textContent = `KL(reference ‖ approximation) of p(y) at the belief N(point, S) with S from the form, the velocity part from its mean; `

@@ -29,11 +29,24 @@ export function withAlpha(hex, alpha) {
   return `rgba(${parseInt(m[1], 16)}, ${parseInt(m[2], 16)}, ${parseInt(m[3], 16)}, ${alpha})`;
 }
 
-// A small square of an agent's colour, for labels and tables.
-export function swatch(name) {
+// A colour per approximation of capabilities: the colour of the agent that
+// uses it with ambiguity (ET1 as EFE1, ET2 as EFE2, UT as EFEU), the others
+// the extra colours in registry order.
+export function approximationColors(caps) {
+  const out = {};
+  let k = 0;
+  for (const a of caps.approximations) {
+    const agent = caps.agents.find((g) => g.objective && g.objective.approximation === a.name && g.objective.ambiguity !== false);
+    out[a.name] = agent ? agentColor(agent.name) : EXTRA[k++ % EXTRA.length];
+  }
+  return out;
+}
+
+// A small square of an agent's colour (or the given one), for labels and tables.
+export function swatch(name, color) {
   const s = document.createElement('span');
   s.className = 'swatch';
-  s.style.background = agentColor(name);
+  s.style.background = typeof color === 'string' ? color : agentColor(name);
   s.setAttribute('aria-hidden', 'true');
   return s;
 }

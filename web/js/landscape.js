@@ -98,6 +98,7 @@ export class LandscapeView {
         return now;
       },
       onMode: () => this.render(),
+      widen: false,
     });
     document.getElementById('landscape-form').addEventListener('submit', (ev) => { ev.preventDefault(); this.run(); });
     document.getElementById('landscape-reset').addEventListener('click', () => { const r = paperLandscapeRequest(); fit(r); this.form.set(r); });

@@ -10,7 +10,7 @@ import { axis, baseLayout, draw } from './plots.js';
 // {zmin, zmax} of the shared scale.
 export function drawMaps(plot, {
   names, values, x, y, stations = [], goal = null, minimizers = {}, colorTitle, clipPct = 95, style = 'heatmap',
-  labels = ['x1', 'x2'], colorscale = 'Viridis', placing = false, kind = 'landscape', log = false,
+  labels = ['x1', 'x2'], colorscale = 'Viridis', placing = false, kind = 'landscape', log = false, colorOf = agentColor,
 }) {
   const tf = log ? (v) => (typeof v === 'number' && v > 0 ? Math.log10(v) : null) : (v) => v;
   const shown = Object.fromEntries(names.map((n) => [n, log ? values[n].map((col) => col.map(tf)) : values[n]]));
@@ -75,7 +75,7 @@ export function drawMaps(plot, {
     layout[`xaxis${ax}`] = axis(labels[0], { range: [x[0], x[x.length - 1]], mirror: true, constrain: 'domain' });
     layout[`yaxis${ax}`] = axis(labels[1], { range: [y[0], y[y.length - 1]], scaleanchor: xa, scaleratio: 1, constrain: 'domain' });
     layout.annotations.push({
-      text: `<span style="color:${agentColor(name)}">■</span> <b>${name}</b>`, showarrow: false,
+      text: `<span style="color:${colorOf(name)}">■</span> <b>${name}</b>`, showarrow: false,
       xref: `${xa} domain`, yref: `${ya} domain`, x: 0, y: 1.0, xanchor: 'left', yanchor: 'bottom', font: { size: 14 },
     });
   });

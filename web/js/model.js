@@ -238,7 +238,8 @@ export function modelFields(caps, base, fit, { dynamics = true } = {}) {
       seen.get(p.name).types.add(t.name);
     }
   }
-  for (const { p, types } of seen.values()) {
+  const ordered = [...seen.values()].sort((a, b) => (a.p.kind === 'indices') - (b.p.kind === 'indices'));
+  for (const { p, types } of ordered) {
     const f = paramField(caps, base, p, types);
     f.group = 'Sensor';
     if (f.stations) f.onSet = fit;

@@ -378,11 +378,12 @@ export class PlanView {
 
     const labels = caps.stateLabels(req.model && req.model.dynamics);
     const placing = this.placer && this.placer.active();
+    const fixed = this.placer ? this.placer.axisRanges() : {};
     // The station, start and goal are drawn last, on top of the plans.
     draw(this.plot, traces.concat(markers), baseLayout({
       title: { text: 'Planned state means', x: 0.02, font: { size: 15 } },
-      xaxis: axis(labels[pos[0]]),
-      yaxis: axis(labels[pos[1]], { scaleanchor: 'x', scaleratio: 1 }),
+      xaxis: axis(labels[pos[0]], fixed.x || {}),
+      yaxis: axis(labels[pos[1]], { scaleanchor: 'x', scaleratio: 1, ...(fixed.y || {}) }),
       legend: { orientation: 'v', x: 1.01, y: 1, xanchor: 'left', font: { size: 12 } },
       margin: { l: 56, r: 8, t: 40, b: 48 },
       dragmode: placing ? false : 'zoom',

@@ -21,8 +21,9 @@ export class Placer {
   // select: the <select> of what to place; targets(): [{id, label}];
   // place(id, point, {final}) writes it into the request; axes(): the
   // [xaxis, yaxis] layout names a click is read in.
-  constructor({ plot, select, targets, place, axes = () => ['xaxis', 'yaxis'], onMode = () => {} }) {
+  constructor({ plot, select, targets, place, axes = () => ['xaxis', 'yaxis'], onMode = () => {}, widen = true }) {
     this.plot = plot;
+    this.widen = widen;
     this.select = select;
     this.targets = targets;
     this.place = place;
@@ -30,7 +31,12 @@ export class Placer {
     this.onMode = onMode;
     this.dragging = null;
     this.fill();
-    select.addEventListener('change', () => { this.current = select.value; this.onMode(this.active()); });
+    select.addEventListener('change', () => {
+      // Axes stay put while placing (a new point would rescale them under
+      // the pointer); zoom and pan come back with "nothing".
+      this.frozen = this.active() ? this.ranges() : null;
+      this.onMode(this.active());
+    });
     // Capture phase: Plotly's zoom layer does not see a placement.
     plot.addEventListener('pointerdown', (ev) => this.down(ev), true);
     window.addEventListener('pointermove', (ev) => this.move(ev));
@@ -38,6 +44,21 @@ export class Placer {
   }
 
   active() { return Boolean(this.select.value); }
+
+  ranges() {
+    const fl = this.plot._fullLayout;
+    const [xa, ya] = this.axes();
+    if (!fl || !fl[xa] || !fl[ya]) return null;
+    // A quarter more on every side, room to place beyond what is drawn.
+    const widen = ([lo, hi]) => [lo - 0.25 * (hi - lo), hi + 0.25 * (hi - lo)];
+    return this.widen ? { x: widen(fl[xa].range), y: widen(fl[ya].range) } : { x: fl[xa].range.slice(), y: fl[ya].range.slice() };
+  }
+
+  // Layout members that keep the axes where they are while placing.
+  axisRanges() {
+    if (!this.active() || !this.frozen) return {};
+    return { x: { range: this.frozen.x, autorange: false }, y: { range: this.frozen.y, autorange: false } };
+  }
 
   // Refreshes the choices (the number of stations may have changed).
   fill() {
