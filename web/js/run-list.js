@@ -8,7 +8,11 @@ import { swatch } from './colors.js';
 import { RequestForm, getAt } from './forms.js';
 import { fitDimensions, modelFields } from './model.js';
 import { apiDefault } from './objective.js';
-import { beliefGoalFields, boundsFields } from './plan.js';
+import { block, beliefGoalFields, boundsFields, placeInto, placementTargets } from './plan.js';
+import { ellipsePoints } from './geometry.js';
+import { goalPosition, stationsOf } from './model.js';
+import { axis, baseLayout, draw, pointTrace, stationTrace } from './plots.js';
+import { Placer } from './scenario.js';
 import { paperPlanRequest } from './presets.js';
 import { Eta, TERMINAL, formatDate, progressOf, runAgents, runName, runReps, shortId } from './run-data.js';
 
@@ -112,7 +116,23 @@ export class RunList {
       formError: document.getElementById('run-form-error'),
       fields,
       initial,
+      onChange: () => { this.placer.fill(); this.renderScenario(); },
     });
+    // The scenario editor of a set-up of your own, as in the Plan view.
+    const at = { model: '/scenario/model', goal: '/scenario/goal' };
+    this.placer = new Placer({
+      plot: document.getElementById('run-scenario-plot'),
+      select: document.getElementById('run-place'),
+      targets: () => (custom(this.form.request) ? placementTargets(caps, this.form.request, at) : []),
+      place: (id, p, { final }) => {
+        const now = placeInto(caps, this.form.request, id, p, { ...at, starts: ['/scenario/initial_state', '/scenario/initial_belief/mean'], fit });
+        this.form.refresh();
+        if (final) this.form.onChange(this.form.request); else this.renderScenario();
+        return now;
+      },
+      onMode: () => this.renderScenario(),
+    });
+    this.renderScenario();
     document.getElementById('run-form').addEventListener('submit', (ev) => { ev.preventDefault(); this.start(); });
     document.getElementById('runs-refresh').addEventListener('click', () => this.load());
     this.prev.addEventListener('click', () => { this.offset = Math.max(0, this.offset - PAGE); this.load(); });
@@ -120,6 +140,40 @@ export class RunList {
   }
 
   stop() { clearTimeout(this.timer); }
+
+  renderScenario() {
+    const r = this.form.request;
+    const fig = document.getElementById('run-scenario');
+    fig.hidden = r.preset !== undefined || !r.scenario || !r.scenario.model;
+    if (fig.hidden) return;
+    const caps = this.caps;
+    const sc = r.scenario;
+    const layout = caps.layout(sc.model.dynamics);
+    const pos = layout.position;
+    const labels = caps.stateLabels(sc.model.dynamics);
+    const traces = [];
+    const stations = stationsOf(caps, sc.model);
+    if (stations.length) traces.push(stationTrace(stations));
+    const x0 = Array.isArray(sc.initial_state) ? [sc.initial_state[pos[0]], sc.initial_state[pos[1]]] : null;
+    if (x0) traces.push(pointTrace('start', 'true start', x0, 'circle-open'));
+    const b = sc.initial_belief;
+    try {
+      if (b && Array.isArray(b.mean) && Array.isArray(b.cov)) {
+        const e = ellipsePoints([b.mean[pos[0]], b.mean[pos[1]]], block(b.cov, pos));
+        traces.push({ type: 'scatter', mode: 'lines', name: 'belief 1-sigma', x: e.x, y: e.y, line: { color: '#5f6670', dash: 'dash', width: 1.5 }, hoverinfo: 'skip', meta: { kind: 'belief-ellipse' } });
+      }
+    } catch { /* a covariance being typed */ }
+    const g = goalPosition(caps, { goal: sc.goal, goal_position: sc.goal_position }, sc.model);
+    if (g) traces.push(pointTrace('goal', 'goal', g, 'star'));
+    const fixed = this.placer.axisRanges();
+    draw(document.getElementById('run-scenario-plot'), traces, baseLayout({
+      xaxis: axis(labels[pos[0]], fixed.x || {}),
+      yaxis: axis(labels[pos[1]], { scaleanchor: 'x', scaleratio: 1, ...(fixed.y || {}) }),
+      margin: { l: 44, r: 8, t: 8, b: 40 },
+      showlegend: false,
+      dragmode: this.placer.active() ? false : 'zoom',
+    }));
+  }
 
   async load() {
     clearTimeout(this.timer);
