@@ -62,6 +62,7 @@ export class RunList {
     this.active = false;
     this.tracked = new Map();   // run id -> progress card state
     this.details = new Map();   // run id -> its record, once it ended
+    this.etas = new Map();      // run id -> its time-left estimate
 
     const fit = (r) => { if (r.scenario && r.scenario.model && r.scenario.model.dynamics) fitDimensions(r, caps, RUN_PATHS); };
     const custom = (r) => r.preset === undefined;
@@ -251,6 +252,16 @@ export class RunList {
       prog.setAttribute('aria-label', `Progress of ${runName(run)}`);
       const cell = td(prog, 'progress-cell');
       cell.append(` ${completed}/${total}`);
+      // Time left of a running run, from the progress of the list's refreshes.
+      if (!this.etas.has(run.id)) this.etas.set(run.id, new Eta());
+      const eta = this.etas.get(run.id);
+      eta.add(completed, total, run.status);
+      if (run.status === 'running') {
+        const left = document.createElement('span');
+        left.className = 'muted eta';
+        left.textContent = ` ${eta.text()}`;
+        cell.append(document.createElement('br'), left);
+      }
       const open = document.createElement('a');
       open.href = `#runs/${encodeURIComponent(run.id)}`;
       open.className = 'button small';
