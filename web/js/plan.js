@@ -224,6 +224,7 @@ export class PlanView {
     this.form.clearErrors();
     this.submit.disabled = true;
     this.status.textContent = 'Planning…';
+    this.status.classList.add('busy');
     const started = performance.now();
     try {
       const response = await api('POST', 'v1/plan', request);
@@ -248,6 +249,7 @@ export class PlanView {
       this.form.showApiError(err);
       if (!err.path) this.form.showFormError(describeError(err));
     } finally {
+      this.status.classList.remove('busy');
       this.submit.disabled = false;
     }
   }

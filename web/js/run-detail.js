@@ -230,15 +230,16 @@ export class RunDetail {
         if (this.current && this.current.id === id) {
           const n = [...loaded.values()].reduce((a, b) => a + b, 0);
           this.status.textContent = `Loading the stored trajectories: ${n} of ${total}…`;
+          this.status.classList.add('busy');
         }
       };
       say();
       const p = Promise.all(agents.map((a) => allPages(`v1/runs/${encodeURIComponent(id)}/trajectories?agent=${encodeURIComponent(a)}`, (n) => { loaded.set(a, n); say(); })))
         .then((lists) => {
-          if (this.current && this.current.id === id) this.status.textContent = '';
+          if (this.current && this.current.id === id) { this.status.textContent = ''; this.status.classList.remove('busy'); }
           return lists.flat();
         });
-      p.catch(() => this.trialCache.delete(id));
+      p.catch(() => { this.trialCache.delete(id); this.status.classList.remove('busy'); });
       this.trialCache.set(id, p);
     }
     return this.trialCache.get(id);
@@ -277,7 +278,10 @@ export class RunDetail {
     if (this.showReps.checked) {
       let trials = [];
       try {
-        trials = await this.trials(run);
+        // One repetition: a request per agent for it alone; all: every page.
+        trials = which === 'all' || this.trialCache.has(run.id)
+          ? await this.trials(run)
+          : (await Promise.all(runAgents(run).map((a) => oneTrial(run.id, a, Number(which))))).filter(Boolean);
       } catch (err) {
         this.showError(`Could not load the repetitions: ${describeError(err)}`);
       }
