@@ -1,5 +1,6 @@
 # Each module's tests, when that module is part of the build.
-foreach(pair "planner:efeplan_planner" "api:efeplan_api" "server:efeplan-server" "web:efeplan-server")
+foreach(pair "planner:efeplan_planner" "api:efeplan_api" "server:efeplan-server" "web:efeplan-server"
+             "python:efeplan-server")
   string(REPLACE ":" ";" pair "${pair}")
   list(GET pair 0 dir)
   list(GET pair 1 target)
