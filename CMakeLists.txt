@@ -29,6 +29,8 @@ if(EFEPLAN_BUILD_SERVER)
   find_package(SQLite3 REQUIRED)
   find_package(PkgConfig REQUIRED)
   pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+  # The PostgreSQL store (--db postgresql://...): libpq from libpq-dev.
+  pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
   # The dashboard's files are compressed once at start-up (gzip and Brotli).
   pkg_check_modules(ZLIB_PC REQUIRED IMPORTED_TARGET zlib)
   pkg_check_modules(BROTLIENC REQUIRED IMPORTED_TARGET libbrotlienc)

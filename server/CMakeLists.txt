@@ -1,4 +1,4 @@
-# The HTTP service: routes (cpp-httplib), the SQLite run store, the run
+# The HTTP service: routes (cpp-httplib), the run stores (SQLite, PostgreSQL), the run
 # queue, configuration and main(). The only part of efeplan that touches
 # sockets and files.
 include(GNUInstallDirs)
@@ -7,6 +7,8 @@ include(GNUInstallDirs)
 # so they are unit-tested on their own.
 add_library(efeplan_server_core STATIC
   src/store.cpp
+  src/pg_store.cpp
+  src/store_common.cpp
   src/queue.cpp
   src/metrics.cpp
   src/static_files.cpp
@@ -20,6 +22,7 @@ target_include_directories(efeplan_server_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(efeplan_server_core
   PUBLIC SQLite::SQLite3 Threads::Threads
+  PRIVATE PkgConfig::LIBPQ
   PRIVATE PkgConfig::ZLIB_PC PkgConfig::BROTLIENC efeplan::warnings)
 target_compile_features(efeplan_server_core PUBLIC cxx_std_20)
 # The default web root: the installed share dir if present, else the source

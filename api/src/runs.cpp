@@ -405,6 +405,7 @@ json trial_to_json(const Trial& trial) {
   for (const auto s : trial.solver_status) j["solver_status"].push_back(solver_status_name(s));
   j["plan_ms"] = trial.plan_ms;
   j["evaluations"] = trial.evaluations;
+  j["plan_errors"] = trial.plan_errors;
   j["completed_steps"] = trial.completed_steps;
   json status = json::object();
   status["ok"] = trial.status.ok();
@@ -413,6 +414,84 @@ json trial_to_json(const Trial& trial) {
   j["status"] = std::move(status);
   nullify_non_finite(j);
   return j;
+}
+
+namespace {
+
+// Stored numbers: null stands for a non-finite value (nullify_non_finite).
+double stored_number(const json& j) {
+  return j.is_number() ? j.get<double>() : std::numeric_limits<double>::quiet_NaN();
+}
+
+template <typename Vec>
+Vec stored_vector(const json& j) {
+  Vec v;
+  if (!j.is_array()) return v;
+  v.resize(static_cast<Eigen::Index>(j.size()));
+  for (std::size_t i = 0; i < j.size(); ++i) v(static_cast<Eigen::Index>(i)) = stored_number(j[i]);
+  return v;
+}
+
+Eigen::MatrixXd stored_matrix(const json& j) {
+  if (!j.is_array() || j.empty() || !j[0].is_array()) return {};
+  Eigen::MatrixXd m(static_cast<Eigen::Index>(j.size()), static_cast<Eigen::Index>(j[0].size()));
+  for (std::size_t r = 0; r < j.size(); ++r) {
+    for (std::size_t c = 0; c < j[0].size(); ++c) {
+      m(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) =
+          r < j.size() && j[r].is_array() && c < j[r].size() ? stored_number(j[r][c])
+                                                              : std::numeric_limits<double>::quiet_NaN();
+    }
+  }
+  return m;
+}
+
+}  // namespace
+
+Trial trial_from_json(const json& j) {
+  Trial t;
+  const auto arr = [&](const char* key) -> const json& {
+    static const json empty = json::array();
+    const auto it = j.find(key);
+    return it != j.end() && it->is_array() ? *it : empty;
+  };
+  for (const json& x : arr("true_states")) t.true_states.push_back(stored_vector<StateVec>(x));
+  for (const json& y : arr("observations")) t.observations.push_back(stored_vector<ObsVec>(y));
+  for (const json& u : arr("controls")) t.controls.push_back(stored_vector<ControlVec>(u));
+  for (const json& g : arr("estimates")) {
+    Gaussian b;
+    b.mean = stored_vector<StateVec>(g.value("mean", json::array()));
+    const Eigen::MatrixXd cov = stored_matrix(g.value("cov", json::array()));
+    b.cov = cov;
+    t.estimates.push_back(std::move(b));
+  }
+  for (const json& p : arr("planned")) t.planned.push_back(stored_matrix(p));
+  for (const json& s : arr("solver_status")) {
+    const std::string name = s.is_string() ? s.get<std::string>() : std::string();
+    SolverStatus found = SolverStatus::kFailure;
+    for (int k = 0; k < kNumSolverStatuses; ++k) {
+      if (name == solver_status_name(static_cast<SolverStatus>(k))) {
+        found = static_cast<SolverStatus>(k);
+      }
+    }
+    t.solver_status.push_back(found);
+  }
+  for (const json& v : arr("plan_ms")) t.plan_ms.push_back(stored_number(v));
+  for (const json& v : arr("evaluations")) t.evaluations.push_back(v.is_number() ? v.get<int>() : 0);
+  for (const json& v : arr("plan_errors")) {
+    t.plan_errors.push_back(v.is_string() ? v.get<std::string>() : std::string());
+  }
+  // Trials stored before plan_errors was: no step is known to have failed.
+  t.plan_errors.resize(t.plan_ms.size());
+  t.completed_steps = j.value("completed_steps", 0);
+  const json status = j.value("status", json::object());
+  const std::string code = status.is_object() ? status.value("code", std::string("ok")) : "ok";
+  t.status.code = Code::kInvalidArgument;
+  for (const Code c : {Code::kOk, Code::kInvalidArgument, Code::kNotPositiveDefinite,
+                       Code::kSingularSensor, Code::kNonFinite, Code::kCancelled}) {
+    if (code == code_name(c)) t.status.code = c;
+  }
+  t.status.message = status.is_object() ? status.value("message", std::string()) : std::string();
+  return t;
 }
 
 json summary_to_json(const AgentSummary& s) {

@@ -1,5 +1,5 @@
 // The SQLite run store (see store.hpp for the durability choices).
-#include "efeplan/server/store.hpp"
+#include "efeplan/server/sqlite_store.hpp"
 
 #include <cstdio>
 
@@ -18,11 +18,13 @@
 namespace efeplan::server {
 
 bool StoreError::busy() const {
+  if (kind_ != Kind::kOther) return kind_ == Kind::kBusy;
   const int primary = code_ & 0xff;
   return primary == SQLITE_BUSY || primary == SQLITE_LOCKED;
 }
 
 bool StoreError::disk_full() const {
+  if (kind_ != Kind::kOther) return kind_ == Kind::kDiskFull;
   const int primary = code_ & 0xff;
   // SQLite reports a short or ENOSPC write as SQLITE_FULL; growing the -shm
   // file or truncating reports SQLITE_IOERR_* with the errno kept aside.
@@ -75,8 +77,21 @@ constexpr const char* kMigration1[] = {
     "  PRIMARY KEY (run_seq, agent, rep))",
 };
 
+constexpr const char* kMigration2[] = {
+    // Sweeps (api.md "Sweeps"): the request as given, and its points' run
+    // ids in point order (a JSON array), which the runs table holds.
+    "CREATE TABLE sweeps ("
+    "  seq INTEGER PRIMARY KEY AUTOINCREMENT,"
+    "  id TEXT NOT NULL UNIQUE,"
+    "  name TEXT NOT NULL,"
+    "  spec TEXT NOT NULL,"
+    "  run_ids TEXT NOT NULL,"
+    "  created_at INTEGER NOT NULL)",
+};
+
 constexpr Migration kMigrations[] = {
     {kMigration1, std::size(kMigration1)},
+    {kMigration2, std::size(kMigration2)},
 };
 static_assert(std::size(kMigrations) == kSchemaVersion);
 
@@ -236,9 +251,9 @@ class Transaction {
 
 }  // namespace
 
-class Store::Reader {
+class SqliteStore::Reader {
  public:
-  Reader(const Store& store, std::unique_ptr<Connection> c) : store_(store), c_(std::move(c)) {}
+  Reader(const SqliteStore& store, std::unique_ptr<Connection> c) : store_(store), c_(std::move(c)) {}
   ~Reader() {
     if (c_) {
       std::lock_guard lock(store_.pool_mutex_);
@@ -252,13 +267,13 @@ class Store::Reader {
   Connection* operator->() const { return c_.get(); }
 
  private:
-  const Store& store_;
+  const SqliteStore& store_;
   std::unique_ptr<Connection> c_;
 };
 
-Store::Store(const std::filesystem::path& path) : Store(path, Options{}) {}
+SqliteStore::SqliteStore(const std::filesystem::path& path) : SqliteStore(path, Options{}) {}
 
-Store::Store(std::filesystem::path path, Options options)
+SqliteStore::SqliteStore(std::filesystem::path path, Options options)
     : path_(std::move(path)), options_(options) {
   if (path_.has_parent_path()) {
     std::error_code ec;
@@ -281,7 +296,7 @@ Store::Store(std::filesystem::path path, Options options)
   enable_incremental_vacuum();
 }
 
-void Store::enable_incremental_vacuum() {
+void SqliteStore::enable_incremental_vacuum() {
   std::lock_guard lock(write_mutex_);
   {
     auto s = writer_->prepare("PRAGMA auto_vacuum");
@@ -302,7 +317,7 @@ void Store::enable_incremental_vacuum() {
   }
 }
 
-void Store::checkpoint_truncate() {
+void SqliteStore::checkpoint_truncate() {
   try {
     writer_->exec("PRAGMA wal_checkpoint(TRUNCATE)");
   } catch (const StoreError& e) {
@@ -310,7 +325,7 @@ void Store::checkpoint_truncate() {
   }
 }
 
-bool Store::take_reserve() {
+bool SqliteStore::take_reserve() {
   if (reserve_path_.empty()) return true;
   const auto no_space = [](int e) { return e == ENOSPC || e == EDQUOT; };
   const int fd = ::open(reserve_path_.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0600);
@@ -339,7 +354,7 @@ bool Store::take_reserve() {
   return true;
 }
 
-bool Store::release_reserve() {
+bool SqliteStore::release_reserve() {
   if (!reserve_held_) return false;
   reserve_held_ = false;
   return ::unlink(reserve_path_.c_str()) == 0;
@@ -350,7 +365,7 @@ bool Store::release_reserve() {
 // reserve again plus as much for data; the reserve's space, given back at
 // the failure, lets status changes through.
 template <typename Body>
-auto Store::write(Write kind, Body&& body) {
+auto SqliteStore::write(Write kind, Body&& body) {
   std::lock_guard lock(write_mutex_);
   if (disk_full_.load()) {
     const std::uintmax_t margin = std::max<std::uintmax_t>(options_.reserve_bytes, 64 * 1024);
@@ -376,7 +391,7 @@ auto Store::write(Write kind, Body&& body) {
   return body();
 }
 
-Store::~Store() {
+SqliteStore::~SqliteStore() {
   std::lock_guard lock(write_mutex_);
   std::lock_guard pool(pool_mutex_);
   readers_.clear();
@@ -390,7 +405,7 @@ Store::~Store() {
   }
 }
 
-std::unique_ptr<Store::Connection> Store::open_connection(bool writer) const {
+std::unique_ptr<SqliteStore::Connection> SqliteStore::open_connection(bool writer) const {
   sqlite3* db = nullptr;
   const int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX | (writer ? SQLITE_OPEN_CREATE : 0);
   const int rc = sqlite3_open_v2(path_.c_str(), &db, flags, nullptr);
@@ -421,7 +436,7 @@ std::unique_ptr<Store::Connection> Store::open_connection(bool writer) const {
   return c;
 }
 
-void Store::migrate() {
+void SqliteStore::migrate() {
   std::lock_guard lock(write_mutex_);
   Transaction txn(*writer_);
   int version = 0;
@@ -440,13 +455,13 @@ void Store::migrate() {
   }
   if (version != kSchemaVersion) {
     // PRAGMA takes no bound parameters; the value is this build's constant.
-    static_assert(kSchemaVersion == 1, "extend the user_version statements below");
-    writer_->exec("PRAGMA user_version = 1");
+    static_assert(kSchemaVersion == 2, "extend the user_version statement below");
+    writer_->exec("PRAGMA user_version = 2");
   }
   txn.commit();
 }
 
-Store::Reader Store::reader() const {
+SqliteStore::Reader SqliteStore::reader() const {
   std::unique_ptr<Connection> c;
   {
     std::lock_guard lock(pool_mutex_);
@@ -464,7 +479,7 @@ int64_t Store::now_ms() {
   return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
 }
 
-void Store::create_run(const NewRun& run) {
+void SqliteStore::create_run(const NewRun& run) {
   return write(Write::kGrowth, [&] {
     Transaction txn(*writer_);
     const int64_t now = now_ms();
@@ -483,7 +498,7 @@ void Store::create_run(const NewRun& run) {
   });
 }
 
-bool Store::mark_running(const std::string& id) {
+bool SqliteStore::mark_running(const std::string& id) {
   return write(Write::kStatus, [&] {
     Transaction txn(*writer_);
     const int64_t now = now_ms();
@@ -500,7 +515,7 @@ bool Store::mark_running(const std::string& id) {
   });
 }
 
-bool Store::record_trial(const std::string& id, const TrialRecord& trial) {
+bool SqliteStore::record_trial(const std::string& id, const TrialRecord& trial) {
   return write(Write::kGrowth, [&] {
     Transaction txn(*writer_);
     const int64_t now = now_ms();
@@ -531,7 +546,7 @@ bool Store::record_trial(const std::string& id, const TrialRecord& trial) {
   });
 }
 
-bool Store::finish_run(const std::string& id, const std::string& summary) {
+bool SqliteStore::finish_run(const std::string& id, const std::string& summary) {
   return write(Write::kStatus, [&] {
     Transaction txn(*writer_);
     const int64_t now = now_ms();
@@ -549,7 +564,7 @@ bool Store::finish_run(const std::string& id, const std::string& summary) {
   });
 }
 
-bool Store::fail_run(const std::string& id, const std::string& status, const std::string& reason,
+bool SqliteStore::fail_run(const std::string& id, const std::string& status, const std::string& reason,
                      const std::string& message) {
   return write(Write::kStatus, [&] {
     Transaction txn(*writer_);
@@ -570,7 +585,23 @@ bool Store::fail_run(const std::string& id, const std::string& status, const std
   });
 }
 
-bool Store::delete_run(const std::string& id) {
+bool SqliteStore::set_cancelled_summary(const std::string& id, const std::string& summary) {
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    writer_
+        ->prepare(
+            "UPDATE runs SET summary = ?2, updated_at = ?3 WHERE id = ?1 AND status = 'cancelled'")
+        .bind(1, id)
+        .bind(2, summary)
+        .bind(3, now_ms())
+        .run();
+    const bool changed = writer_->changes() > 0;
+    txn.commit();
+    return changed;
+  });
+}
+
+bool SqliteStore::delete_run(const std::string& id) {
   const bool changed = write(Write::kStatus, [&] {
     Transaction txn(*writer_);
     writer_->prepare("DELETE FROM runs WHERE id = ?1").bind(1, id).run();
@@ -592,7 +623,7 @@ bool Store::delete_run(const std::string& id) {
   return changed;
 }
 
-int Store::mark_interrupted(const std::string& message) {
+int SqliteStore::mark_interrupted(const std::string& message) {
   return write(Write::kStatus, [&] {
     Transaction txn(*writer_);
     const int64_t now = now_ms();
@@ -632,7 +663,7 @@ RunRecord read_run(const Stmt& s) {
 
 }  // namespace
 
-std::optional<RunRecord> Store::get_run(const std::string& id) const {
+std::optional<RunRecord> SqliteStore::get_run(const std::string& id) const {
   auto c = reader();
   auto s = c->prepare(
       "SELECT id, name, status, completed, total, config, config_hash, summary, reason, "
@@ -642,16 +673,17 @@ std::optional<RunRecord> Store::get_run(const std::string& id) const {
   return read_run(s);
 }
 
-std::vector<RunRecord> Store::list_runs(int limit, int offset) const {
+std::vector<RunRecord> SqliteStore::list_runs(int limit, int offset) const {
   auto c = reader();
-  // The listing leaves out the summary (NULL) and keeps of the config only
-  // the agents' names and the repetitions: {"agents": [...], "repetitions"}.
+  // The listing keeps of the config only the agents' names and the
+  // repetitions: {"agents": [...], "repetitions"}; the summary whole (the
+  // caller takes its headline).
   auto s = c->prepare(
       "SELECT id, name, status, completed, total, "
       "json_object('agents', (SELECT json_group_array(json_extract(a.value, '$.name')) "
       "FROM json_each(runs.config, '$.agents') AS a), "
       "'repetitions', json_extract(runs.config, '$.repetitions')), "
-      "config_hash, NULL, reason, message, "
+      "config_hash, summary, reason, message, "
       "created_at, started_at, finished_at, updated_at FROM runs "
       "ORDER BY seq DESC LIMIT ?1 OFFSET ?2");
   s.bind(1, limit).bind(2, offset);
@@ -660,13 +692,13 @@ std::vector<RunRecord> Store::list_runs(int limit, int offset) const {
   return out;
 }
 
-int64_t Store::count_runs() const {
+int64_t SqliteStore::count_runs() const {
   auto c = reader();
   auto s = c->prepare("SELECT COUNT(*) FROM runs");
   return s.step() ? s.i64(0) : 0;
 }
 
-std::vector<RunRecord> Store::queued_runs() const {
+std::vector<RunRecord> SqliteStore::queued_runs() const {
   auto c = reader();
   auto s = c->prepare(
       "SELECT id, name, status, completed, total, config, config_hash, summary, reason, "
@@ -677,7 +709,7 @@ std::vector<RunRecord> Store::queued_runs() const {
   return out;
 }
 
-std::map<std::string, int64_t> Store::count_by_status() const {
+std::map<std::string, int64_t> SqliteStore::count_by_status() const {
   std::map<std::string, int64_t> out{
       {kQueued, 0}, {kRunning, 0}, {kDone, 0}, {kFailed, 0}, {kCancelled, 0}};
   auto c = reader();
@@ -703,7 +735,7 @@ void bind_trial_filter(Statement& s, const std::string& id, const TrialFilter& f
   }
 }
 
-std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter& filter) const {
+std::vector<TrialRecord> SqliteStore::trials(const std::string& id, const TrialFilter& filter) const {
   auto c = reader();
   auto s = c->prepare(
       "SELECT t.agent, t.agent_name, t.rep, t.ok, t.message, t.data "
@@ -729,7 +761,7 @@ std::vector<TrialRecord> Store::trials(const std::string& id, const TrialFilter&
   return out;
 }
 
-int64_t Store::count_trials(const std::string& id, const TrialFilter& filter) const {
+int64_t SqliteStore::count_trials(const std::string& id, const TrialFilter& filter) const {
   auto c = reader();
   auto s = c->prepare(
       "SELECT COUNT(*) FROM trials t JOIN runs r ON r.seq = t.run_seq "
@@ -738,7 +770,7 @@ int64_t Store::count_trials(const std::string& id, const TrialFilter& filter) co
   return s.step() ? s.i64(0) : 0;
 }
 
-int64_t Store::count_trials(const std::string& id) const {
+int64_t SqliteStore::count_trials(const std::string& id) const {
   auto c = reader();
   auto s =
       c->prepare("SELECT COUNT(*) FROM trials t JOIN runs r ON r.seq = t.run_seq WHERE r.id = ?1");
@@ -746,7 +778,74 @@ int64_t Store::count_trials(const std::string& id) const {
   return s.step() ? s.i64(0) : 0;
 }
 
-bool Store::ping() const {
+void SqliteStore::create_sweep(const std::string& id, const std::string& name,
+                               const std::string& spec, const std::vector<std::string>& run_ids) {
+  const std::string ids = detail::join_id_array(run_ids);
+  write(Write::kGrowth, [&] {
+    Transaction txn(*writer_);
+    writer_
+        ->prepare(
+            "INSERT INTO sweeps (id, name, spec, run_ids, created_at) VALUES (?1, ?2, ?3, ?4, ?5)")
+        .bind(1, id)
+        .bind(2, name)
+        .bind(3, spec)
+        .bind(4, ids)
+        .bind(5, now_ms())
+        .run();
+    txn.commit();
+  });
+}
+
+namespace {
+
+SqliteStore::SweepRecord read_sweep(const Stmt& s) {
+  SqliteStore::SweepRecord r;
+  r.id = s.text(0);
+  r.name = s.text(1);
+  r.spec = s.text(2);
+  r.run_ids = detail::split_id_array(s.text(3));
+  r.created_ms = s.i64(4);
+  return r;
+}
+
+}  // namespace
+
+std::optional<SqliteStore::SweepRecord> SqliteStore::get_sweep(const std::string& id) const {
+  auto c = reader();
+  auto s = c->prepare("SELECT id, name, spec, run_ids, created_at FROM sweeps WHERE id = ?1");
+  s.bind(1, id);
+  if (!s.step()) return std::nullopt;
+  return read_sweep(s);
+}
+
+std::vector<SqliteStore::SweepRecord> SqliteStore::list_sweeps(int limit, int offset) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT id, name, spec, run_ids, created_at FROM sweeps ORDER BY seq DESC "
+      "LIMIT ?1 OFFSET ?2");
+  s.bind(1, limit).bind(2, offset);
+  std::vector<SweepRecord> out;
+  while (s.step()) out.push_back(read_sweep(s));
+  return out;
+}
+
+int64_t SqliteStore::count_sweeps() const {
+  auto c = reader();
+  auto s = c->prepare("SELECT COUNT(*) FROM sweeps");
+  return s.step() ? s.i64(0) : 0;
+}
+
+bool SqliteStore::delete_sweep(const std::string& id) {
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    writer_->prepare("DELETE FROM sweeps WHERE id = ?1").bind(1, id).run();
+    const bool removed = writer_->changes() > 0;
+    txn.commit();
+    return removed;
+  });
+}
+
+bool SqliteStore::ping() const {
   try {
     auto c = reader();
     auto s = c->prepare("SELECT 1");
@@ -756,7 +855,7 @@ bool Store::ping() const {
   }
 }
 
-std::string Store::integrity_check() const {
+std::string SqliteStore::integrity_check() const {
   auto c = reader();
   auto s = c->prepare("PRAGMA integrity_check");
   std::string out;
@@ -767,13 +866,13 @@ std::string Store::integrity_check() const {
   return out;
 }
 
-int Store::schema_version() const {
+int SqliteStore::schema_version() const {
   auto c = reader();
   auto s = c->prepare("PRAGMA user_version");
   return s.step() ? s.i32(0) : 0;
 }
 
-std::string Store::journal_mode() const {
+std::string SqliteStore::journal_mode() const {
   auto c = reader();
   auto s = c->prepare("PRAGMA journal_mode");
   return s.step() ? s.text(0) : std::string();

@@ -104,6 +104,9 @@ RunSpec run_from_config(const json& config, const Limits& limits);
 
 // Stored forms of a run's results.
 json trial_to_json(const Trial& trial);
+// A stored trial back (what summarize() reads is exact: numbers round-trip
+// through the JSON text; null, a non-finite number when stored, reads NaN).
+Trial trial_from_json(const json& stored);
 json summary_to_json(const AgentSummary& summary);
 
 json openapi_document(const Limits& limits);

@@ -1,32 +1,15 @@
-// The run store: one SQLite file holding every Monte Carlo run, its
-// normalised config (with the hash that identifies it), its progress, the
-// trajectories of each finished trial and the summary.
-//
-// Durability choices (documented in server/README.md):
-// - WAL journal: readers never block the writer and a crash (kill -9) never
-//   corrupts the file; readers see the last committed transaction.
-// - synchronous = NORMAL: with WAL a commit is durable against a crash of
-//   this process; only an OS crash or power loss can lose the last few
-//   commits (never corrupt). A run can be replayed from its stored config, so
-//   that trade buys an fsync per trial.
-// - Every write runs in BEGIN IMMEDIATE ... COMMIT: a trial row and the
-//   progress counter change together or not at all.
-// - busy_timeout so a second process (a test opening the file, the sqlite3
-//   shell) waits instead of failing at once.
-// - temp_store = MEMORY: SQLite's temporary files (sorts, statement
-//   journals) never touch a disk, so only the database, its -wal and its
-//   -shm need space, all in the database's folder.
-// - A full disk (SQLITE_FULL, or an I/O error with errno ENOSPC / EDQUOT) is
-//   a StoreError with disk_full(). A reserve file next to the database
-//   (<db>-reserve, Options::reserve_bytes) is given back to the file system
-//   at the first full-disk failure so that the small status changes (a run
-//   marked failed or done, start-up recovery) still commit; until the
-//   reserve can be allocated again, writes that add data (new runs, trials)
-//   are refused at once with disk_full(). Reads are never affected.
-//
-// The class is thread-safe: one writer connection behind a mutex, and a pool
-// of reader connections handed to one caller at a time. Every statement is a
-// prepared statement with bound parameters; no SQL leaves this class.
+// The run store: every Monte Carlo run, its normalised config (with the hash
+// that identifies it), its progress, the trajectories of each finished trial
+// and the summary. One interface, two implementations:
+// - SqliteStore (sqlite_store.hpp): one file, the embedded default, one
+//   server (--db PATH).
+// - PgStore (pg_store.hpp): a PostgreSQL database shared by several servers
+//   (--db postgresql://...); it is also their job queue: the trials of a run
+//   are claimed one at a time with a lease (TrialLeases below).
+// Both keep their schema as a numbered list of migrations, each applied in
+// one transaction, and refuse a database whose version is newer than the
+// build knows. Every statement is a prepared or parameterised statement with
+// bound parameters; no SQL leaves the implementations.
 #pragma once
 
 #include <atomic>
@@ -42,17 +25,18 @@
 
 namespace efeplan::server {
 
-namespace detail {
-class Connection;  // a SQLite connection with its prepared statements
-}  // namespace detail
-
 // A database error; busy() is true when the lock could not be taken within
-// the busy timeout (the server answers 503 then); disk_full() when the disk
-// holding the database has no space left (the server answers 507).
+// the busy timeout, or the database cannot be reached for now (the server
+// answers 503 then); disk_full() when the disk holding the database has no
+// space left (the server answers 507).
 class StoreError : public std::runtime_error {
  public:
+  // How a PostgreSQL error is classified (SQLite's come with their code).
+  enum class Kind { kOther, kBusy, kDiskFull };
   StoreError(const std::string& what, int sqlite_code, int system_errno = 0)
       : std::runtime_error(what), code_(sqlite_code), errno_(system_errno) {}
+  StoreError(const std::string& what, Kind kind)
+      : std::runtime_error(what), code_(0), errno_(0), kind_(kind) {}
   [[nodiscard]] int sqlite_code() const { return code_; }
   // The OS error behind an I/O error (0 when there was none).
   [[nodiscard]] int system_errno() const { return errno_; }
@@ -62,9 +46,12 @@ class StoreError : public std::runtime_error {
  private:
   int code_;
   int errno_;
+  Kind kind_ = Kind::kOther;
 };
 
-inline constexpr int kSchemaVersion = 1;
+// Both stores: 1 runs and trials (and, in PostgreSQL, the trials' claims),
+// 2 sweeps.
+inline constexpr int kSchemaVersion = 2;
 
 // Run states as stored and sent (api.md: queued, running, done, failed,
 // cancelled).
@@ -80,6 +67,10 @@ struct NewRun {
   std::string config;       // normalised config, JSON text
   std::string config_hash;  // hex SHA-256 of config
   int total = 0;            // trials: agents x repetitions
+  // The trials' shape, for a store that queues them (PgStore: one claim per
+  // agent and repetition). 0: one agent, `total` repetitions.
+  int agents = 0;
+  int repetitions = 0;
 };
 
 struct RunRecord {
@@ -118,109 +109,143 @@ struct TrialFilter {
   std::size_t max_bytes = 0;
 };
 
+// One claimed trial (TrialLeases::claim): run `run_id`'s agent `agent`,
+// repetition `rep`, under a lease held by the claimer until renewed or
+// expired. finalize: no trial was left to claim, but the run has all its
+// trials stored and no summary yet (its finisher died): the claimer writes
+// the summary.
+struct Claim {
+  std::string run_id;
+  std::string config;  // the run's normalised config (JSON text)
+  int total = 0;
+  int agent = 0;
+  int rep = 0;
+  bool finalize = false;
+};
+
+// What recording a claimed trial did.
+struct Recorded {
+  bool stored = false;  // false: the lease was lost (taken over) or the run stopped
+  int completed = 0;    // the run's stored trials after this one
+  int total = 0;
+};
+
+// The shared job queue of several servers (PgStore): a run's trials are rows
+// claimed one at a time (FOR UPDATE SKIP LOCKED) by an owner (one server)
+// with a lease; a lease that is not renewed expires and the trial goes to the
+// next claimer. Lease times are the database's clock, so servers' clocks
+// need not agree.
+class TrialLeases {
+ public:
+  virtual ~TrialLeases() = default;
+  // The next trial of the oldest unfinished run (repetition-major, as
+  // run_monte_carlo orders them), leased to `owner` for `lease_ms`; the run
+  // becomes running. nullopt: nothing to do.
+  virtual std::optional<Claim> claim(const std::string& owner, int lease_ms) = 0;
+  // Extends every lease `owner` holds; returns the claims it still holds as
+  // "run_id/agent/rep" (a trial missing from it was taken over, or its run
+  // was cancelled or deleted).
+  virtual std::vector<std::string> renew(const std::string& owner, int lease_ms) = 0;
+  // One transaction: the trial's row, completed += 1 and the claim released,
+  // only while `owner` holds the claim and the run is running.
+  virtual Recorded record_claimed(const std::string& owner, const std::string& run_id,
+                                  const TrialRecord& trial) = 0;
+  // Gives a claim back at once (the trial was cancelled locally).
+  virtual void release(const std::string& owner, const std::string& run_id, int agent,
+                       int rep) = 0;
+};
+
 class Store {
  public:
-  struct Options {
-    int busy_timeout_ms = 5000;
-    // Size of <db>-reserve, the space kept back for status changes when the
-    // disk fills up; 0: no reserve file.
-    std::uintmax_t reserve_bytes = 256 * 1024;
-  };
-
-  // Opens (creating the file and its folder) and migrates the schema.
-  // Throws StoreError; refuses a file whose user_version is newer than this
-  // build knows.
-  explicit Store(const std::filesystem::path& path);
-  Store(std::filesystem::path path, Options options);
-  ~Store();
+  virtual ~Store() = default;
+  Store() = default;
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
 
-  [[nodiscard]] const std::filesystem::path& path() const { return path_; }
+  // "sqlite PATH" or "postgresql HOST:PORT/DB" (never a password).
+  [[nodiscard]] virtual std::string describe() const = 0;
+  // The shared queue, when the store is one (PostgreSQL); nullptr for SQLite.
+  virtual TrialLeases* leases() { return nullptr; }
 
   // --- runs ---
-  void create_run(const NewRun& run);
+  virtual void create_run(const NewRun& run) = 0;
   // queued -> running; false when the run is gone or not queued.
-  bool mark_running(const std::string& id);
+  virtual bool mark_running(const std::string& id) = 0;
   // One transaction: the trial's row and completed += 1. False (nothing
   // written) when the run is gone or no longer running.
-  bool record_trial(const std::string& id, const TrialRecord& trial);
+  virtual bool record_trial(const std::string& id, const TrialRecord& trial) = 0;
   // running -> done with the summary; false when the run is gone.
-  bool finish_run(const std::string& id, const std::string& summary);
-  // -> failed (or cancelled) with a reason; false when the run is gone.
-  bool fail_run(const std::string& id, const std::string& status, const std::string& reason,
-                const std::string& message);
-  // Removes the run and its trials; false when there was none. Commits on a
-  // full disk too (secure_delete off, the reserve), and gives the freed
-  // pages back to the file system (auto_vacuum = INCREMENTAL), so deleting
-  // the run that filled the disk frees its space.
-  bool delete_run(const std::string& id);
-  // Start-up recovery: every run left running -> failed / "interrupted".
-  // Returns how many.
-  int mark_interrupted(const std::string& message);
+  virtual bool finish_run(const std::string& id, const std::string& summary) = 0;
+  // queued/running -> failed (or cancelled) with a reason; false when the
+  // run is gone or already finished.
+  virtual bool fail_run(const std::string& id, const std::string& status,
+                        const std::string& reason, const std::string& message) = 0;
+  // cancelled with the summary of the trials it has: a run cancelled by
+  // POST /v1/runs/{id}/cancel keeps what it finished. False when the run is
+  // gone or not cancelled.
+  virtual bool set_cancelled_summary(const std::string& id, const std::string& summary) = 0;
+  // Removes the run and its trials; false when there was none.
+  virtual bool delete_run(const std::string& id) = 0;
+  // Start-up recovery of a single server: every run left running -> failed /
+  // "interrupted". Returns how many. (A shared store does not call it: the
+  // leases of a dead server expire instead.)
+  virtual int mark_interrupted(const std::string& message) = 0;
 
-  [[nodiscard]] std::optional<RunRecord> get_run(const std::string& id) const;
-  // Newest first. The records carry no config and summary (use get_run).
-  [[nodiscard]] std::vector<RunRecord> list_runs(int limit, int offset) const;
-  [[nodiscard]] int64_t count_runs() const;
+  [[nodiscard]] virtual std::optional<RunRecord> get_run(const std::string& id) const = 0;
+  // Newest first. The records carry in `config` only {"agents": [names],
+  // "repetitions"}, and in `summary` the headline (per agent, the final and
+  // min-station distance means and standard errors) when there is a summary.
+  [[nodiscard]] virtual std::vector<RunRecord> list_runs(int limit, int offset) const = 0;
+  [[nodiscard]] virtual int64_t count_runs() const = 0;
   // Queued runs, oldest first, with their config (for resuming after a restart).
-  [[nodiscard]] std::vector<RunRecord> queued_runs() const;
-  [[nodiscard]] std::map<std::string, int64_t> count_by_status() const;
-  [[nodiscard]] std::vector<TrialRecord> trials(const std::string& id,
-                                                const TrialFilter& filter) const;
-  [[nodiscard]] int64_t count_trials(const std::string& id) const;
+  [[nodiscard]] virtual std::vector<RunRecord> queued_runs() const = 0;
+  [[nodiscard]] virtual std::map<std::string, int64_t> count_by_status() const = 0;
+  [[nodiscard]] virtual std::vector<TrialRecord> trials(const std::string& id,
+                                                        const TrialFilter& filter) const = 0;
+  [[nodiscard]] virtual int64_t count_trials(const std::string& id) const = 0;
   // Trials of the run that `filter`'s agent and rep select (its limit,
   // offset and byte bound aside).
-  [[nodiscard]] int64_t count_trials(const std::string& id, const TrialFilter& filter) const;
+  [[nodiscard]] virtual int64_t count_trials(const std::string& id,
+                                             const TrialFilter& filter) const = 0;
+
+  // --- sweeps (api.md "Sweeps"): a sweep row and its points' run ids ---
+  virtual void create_sweep(const std::string& id, const std::string& name,
+                            const std::string& spec, const std::vector<std::string>& run_ids) = 0;
+  // {spec, run ids in point order}; nullopt when there is none.
+  struct SweepRecord {
+    std::string id;
+    std::string name;
+    std::string spec;
+    std::vector<std::string> run_ids;
+    int64_t created_ms = 0;
+  };
+  [[nodiscard]] virtual std::optional<SweepRecord> get_sweep(const std::string& id) const = 0;
+  [[nodiscard]] virtual std::vector<SweepRecord> list_sweeps(int limit, int offset) const = 0;
+  [[nodiscard]] virtual int64_t count_sweeps() const = 0;
+  virtual bool delete_sweep(const std::string& id) = 0;
 
   // --- health ---
   // true when a reader can run a query.
-  [[nodiscard]] bool ping() const;
-  // true from a full-disk write failure until space is back (the reserve
-  // could be allocated again); writes that add data are refused meanwhile.
-  [[nodiscard]] bool disk_full() const { return disk_full_.load(); }
-  // "ok" or the problems PRAGMA integrity_check reports.
-  [[nodiscard]] std::string integrity_check() const;
-  [[nodiscard]] int schema_version() const;
-  [[nodiscard]] std::string journal_mode() const;
+  [[nodiscard]] virtual bool ping() const = 0;
+  // true while writes that add data are refused for want of disk space.
+  [[nodiscard]] virtual bool disk_full() const = 0;
+  [[nodiscard]] virtual int schema_version() const = 0;
 
   static int64_t now_ms();
-
- private:
-  class Reader;  // RAII lease of a reader connection
-  using Connection = detail::Connection;
-
-  // What a write does to the file's size: kGrowth adds rows (refused while
-  // the disk is full), kStatus changes a few fields (allowed to use the
-  // reserve).
-  enum class Write { kGrowth, kStatus };
-
-  std::unique_ptr<Connection> open_connection(bool writer) const;
-  void migrate();
-  // auto_vacuum = INCREMENTAL on a file made without it (one VACUUM).
-  void enable_incremental_vacuum();
-  // Copies the -wal into the file and empties it; best effort (a full disk,
-  // a reader in the way). The caller holds the write lock.
-  void checkpoint_truncate();
-  Reader reader() const;
-  // Runs `body` (which opens its own transaction) under the write lock with
-  // the full-disk rules above.
-  template <typename Body>
-  auto write(Write kind, Body&& body);
-  // Allocates the reserve file; false when the disk cannot hold it.
-  bool take_reserve();
-  // Gives the reserve's space back; false when there was none to give.
-  bool release_reserve();
-
-  std::filesystem::path path_;
-  Options options_;
-  std::filesystem::path reserve_path_;
-  bool reserve_held_ = false;  // guarded by write_mutex_
-  std::atomic<bool> disk_full_{false};
-  mutable std::mutex write_mutex_;
-  std::unique_ptr<Connection> writer_;
-  mutable std::mutex pool_mutex_;
-  mutable std::vector<std::unique_ptr<Connection>> readers_;
 };
+
+namespace detail {
+// A JSON array of run ids (hex strings) and back, for the sweeps tables.
+std::string join_id_array(const std::vector<std::string>& ids);
+std::vector<std::string> split_id_array(const std::string& text);
+}  // namespace detail
+
+// Opens `db`: a postgresql:// or postgres:// URI (or "host=... dbname=..."
+// with a leading "postgresql:") is a PgStore, anything else a SQLite path.
+std::unique_ptr<Store> open_store(const std::string& db);
+// Whether `db` names a PostgreSQL database.
+bool is_postgres_uri(const std::string& db);
+// `db` without its password (for logs and the start-up banner).
+std::string redact_db(const std::string& db);
 
 }  // namespace efeplan::server
