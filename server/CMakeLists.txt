@@ -35,6 +35,7 @@ if(TARGET efeplan::api)
     src/front_door.cpp
     src/http.cpp
     src/runs.cpp
+    src/cluster.cpp
     src/routes.cpp
   )
   add_library(efeplan::server ALIAS efeplan_server_lib)

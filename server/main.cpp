@@ -49,7 +49,7 @@ int serve(const Config& config, const sigset_t& signals) {
   using namespace efeplan::server;
   std::unique_ptr<Store> store;
   try {
-    store = std::make_unique<Store>(config.db);
+    store = open_store(config.db);
   } catch (const StoreError& e) {
     note(std::string("efeplan-server: cannot open the database: ") + e.what());
     return 1;
@@ -60,15 +60,30 @@ int serve(const Config& config, const sigset_t& signals) {
   run_options.limits = limits_from(config);
   run_options.run_threads = config.run_threads;
   run_options.max_queued_cost = config.max_queued_cost;
+  // On a shared store every trial is its own job: as many at once as the
+  // runs x threads a single server would execute.
+  run_options.cluster_workers = config.workers * config.run_threads;
+  run_options.lease_ms = config.lease_ms;
   std::unique_ptr<RunService> runs;
   // Start-up recovery writes to the store; a failure there is reported and
   // ends the process with status 1, not with an uncaught exception.
   try {
-    if (const int n = store->mark_interrupted("the server stopped while the run was in progress");
-        n > 0) {
-      note("recovered " + std::to_string(n) + " interrupted run(s): marked failed");
+    // A shared store's runs may be running on other servers: their trials'
+    // leases, not this start, decide what was interrupted.
+    if (store->leases() == nullptr) {
+      if (const int n =
+              store->mark_interrupted("the server stopped while the run was in progress");
+          n > 0) {
+        note("recovered " + std::to_string(n) + " interrupted run(s): marked failed");
+      }
     }
     runs = std::make_unique<RunService>(*store, *queue, run_options);
+    if (runs->clustered()) {
+      runs->start_cluster();
+      note("store " + store->describe() + ": claiming trials with a " +
+           std::to_string(config.lease_ms) + " ms lease, " +
+           std::to_string(run_options.cluster_workers) + " at a time");
+    }
     if (const int n = runs->resume_queued(); n > 0) {
       note("resumed " + std::to_string(n) + " queued run(s)");
     }
@@ -145,7 +160,9 @@ int serve(const Config& config, const sigset_t& signals) {
   waiter.join();
   if (!listened && !stopping.load()) note("efeplan-server: the listener failed");
 
-  // No request is in flight any more; stop the runs.
+  // No request is in flight any more; stop the runs. A shared store's
+  // trials in flight are given back to the other servers.
+  runs->stop_cluster();
   std::vector<std::string> dropped;
   const bool joined =
       queue->shutdown(std::chrono::milliseconds(config.shutdown_timeout_ms), &dropped);

@@ -23,6 +23,8 @@ const std::vector<ErrorCode>& error_codes() {
       {"unknown_host", 421, "the Host header names a host the server does not serve (a DNS "
                             "rebinding guard; --allowed-hosts adds names)"},
       {"not_found", 404, "no such route, run or file"},
+      {"run_finished", 409, "the run has finished already (done, failed or cancelled): there is "
+                            "nothing to cancel"},
       {"method_not_allowed", 405, "the route exists without this method (Allow lists them)"},
       // The front door's limits on a request.
       {"request_timeout", 408, "the request's head or body did not arrive in time"},

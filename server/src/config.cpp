@@ -1,5 +1,6 @@
 // Flag and environment parsing (see config.hpp).
 #include "efeplan/server/config.hpp"
+#include "efeplan/server/store.hpp"
 
 #include <algorithm>
 #include <charconv>
@@ -41,7 +42,8 @@ const std::vector<Option>& options() {
        "port (default 8080; 0 picks a free one and prints it)",
        [](Config& c, const std::string&, long long v) { c.port = static_cast<int>(v); }},
       {"db", "EFEPLAN_DB", Kind::kString, 0, 0,
-       "SQLite file for runs (default ./data/efeplan.db; its folder is created)",
+       "SQLite file for runs (default ./data/efeplan.db; its folder is created), or a "
+       "postgresql://user@host:port/db URI: a database several servers share",
        [](Config& c, const std::string& v, long long) { c.db = v; }},
       {"web-root", "EFEPLAN_WEB_ROOT", Kind::kString, 0, 0,
        "folder of the dashboard's files (default: share/efeplan/web of the install, else "
@@ -101,6 +103,11 @@ const std::vector<Option>& options() {
        [](Config& c, const std::string&, long long v) {
          c.request_timeout_ms = static_cast<int>(v);
        }},
+      {"lease-ms", "EFEPLAN_LEASE_MS", Kind::kInt, 200, 3600000,
+       "with --db postgresql://...: how long a claimed trial stays this server's without "
+       "renewal (renewed every quarter of it); a dead server's trials are taken over after it "
+       "(default 10000)",
+       [](Config& c, const std::string&, long long v) { c.lease_ms = static_cast<int>(v); }},
       {"workers", "EFEPLAN_WORKERS", Kind::kInt, 1, 64, "runs executed at once (default 1)",
        [](Config& c, const std::string&, long long v) { c.workers = static_cast<int>(v); }},
       {"run-threads", "EFEPLAN_RUN_THREADS", Kind::kInt, 1, 64,
@@ -285,7 +292,9 @@ std::string describe(const Config& c) {
   std::ostringstream out;
   out << "  host            " << c.host << "\n"
       << "  port            " << c.port << (c.port == 0 ? " (any free port)" : "") << "\n"
-      << "  db              " << c.db << "\n"
+      << "  db              " << redact_db(c.db) << "\n"
+      << "  lease-ms        " << c.lease_ms << (is_postgres_uri(c.db) ? "" : " (PostgreSQL only)")
+      << "\n"
       << "  web-root        " << c.web_root << "\n"
       << "  api-key         " << (c.api_key.empty() ? "not set (no authentication)" : "set") << "\n"
       << "  threads         " << c.threads << "\n"

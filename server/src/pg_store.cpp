@@ -498,11 +498,13 @@ std::vector<RunRecord> PgStore::list_runs(int limit, int offset) const {
     // As SQLite's: the config reduced to {"agents": [names], "repetitions"}.
     PgResult r = run(
         c,
+        // Compact, as SQLite's json_object writes it: {"agents":[...],"repetitions":N}.
         "SELECT id, name, status, completed, total, "
-        "json_build_object('agents', COALESCE((SELECT json_agg(a.value->>'name') "
-        "FROM jsonb_array_elements(CASE WHEN jsonb_typeof(config::jsonb->'agents') = 'array' "
-        "THEN config::jsonb->'agents' ELSE '[]'::jsonb END) AS a), '[]'::json), "
-        "'repetitions', config::jsonb->'repetitions')::text, "
+        "'{\"agents\":[' || COALESCE((SELECT string_agg(to_json(e.a->>'name')::text, ',' "
+        "ORDER BY e.ord) FROM jsonb_array_elements(CASE WHEN "
+        "jsonb_typeof(config::jsonb->'agents') = 'array' THEN config::jsonb->'agents' "
+        "ELSE '[]'::jsonb END) WITH ORDINALITY AS e(a, ord)), '') || '],\"repetitions\":' || "
+        "COALESCE((config::jsonb->'repetitions')::text, 'null') || '}', "
         "config_hash, summary, reason, message, created_at, started_at, finished_at, updated_at "
         "FROM runs ORDER BY seq DESC LIMIT $1 OFFSET $2",
         {limit < 0 ? null_param() : num(limit), num(offset)});

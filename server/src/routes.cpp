@@ -448,6 +448,7 @@ const std::vector<Route>& route_table() {
       {"GET", "/v1/runs", false, Auth::kKey, &Routes::list_runs},
       {"GET", "/v1/runs/{id}", false, Auth::kKey, &Routes::get_run},
       {"DELETE", "/v1/runs/{id}", false, Auth::kKey, &Routes::delete_run},
+      {"POST", "/v1/runs/{id}/cancel", false, Auth::kKey, &Routes::cancel_run},
       {"GET", "/v1/runs/{id}/trajectories", false, Auth::kKey, &Routes::trajectories},
       // The dashboard's page; its other files go through the static route
       // registered after the table (the same handler).
@@ -581,6 +582,11 @@ void Routes::delete_run(const Request&, Response& res, const std::string&,
                         const Params& params) const {
   runs_.remove(params.at(0));
   res.status = 204;  // removed; no body (the OpenAPI document's deleteRun)
+}
+
+void Routes::cancel_run(const Request&, Response& res, const std::string&,
+                        const Params& params) const {
+  send_json(res, 200, runs_.cancel(params.at(0)));
 }
 
 void Routes::trajectories(const Request& req, Response& res, const std::string&,

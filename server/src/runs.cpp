@@ -7,6 +7,8 @@
 #include <exception>
 #include <utility>
 
+#include "efeplan/rng.hpp"
+
 #include "efeplan/simulation.hpp"
 
 namespace efeplan::server {
@@ -42,6 +44,26 @@ void add_details(api::json& j, const RunRecord& r) {
   if (r.message) j["error_message"] = *r.message;
 }
 
+// A list item's summary headline: per agent, the final distance to the goal
+// and the minimum distance to a station (mean and standard error); null
+// while the run has no summary.
+api::json headline(const std::optional<std::string>& summary) {
+  if (!summary) return nullptr;
+  const api::json s = api::json::parse(*summary, nullptr, false);
+  if (!s.is_object()) return nullptr;
+  api::json out = api::json::object();
+  for (const auto& [agent, v] : s.items()) {
+    if (!v.is_object()) continue;
+    api::json h = api::json::object();
+    for (const char* key : {"repetitions", "final_distance_mean", "final_distance_se",
+                            "min_station_distance_mean", "min_station_distance_se"}) {
+      h[key] = v.value(key, api::json(nullptr));
+    }
+    out[agent] = std::move(h);
+  }
+  return out;
+}
+
 void log_line(const std::string& text) {
   std::fprintf(stderr, "%s\n", text.c_str());
   std::fflush(stderr);
@@ -61,10 +83,49 @@ std::string format_time(int64_t ms) {
 }
 
 RunService::RunService(Store& store, JobQueue& queue, Options options)
-    : store_(store), queue_(queue), options_(options) {
+    : store_(store), queue_(queue), options_(std::move(options)), leases_(store.leases()) {
   std::random_device rd;
   std::seed_seq seq{rd(), rd(), rd(), rd(), rd(), rd(), rd(), rd()};
   id_rng_.seed(seq);
+}
+
+RunService::~RunService() { stop_cluster(); }
+
+void RunService::start_cluster() {
+  if (leases_ == nullptr || cluster_) return;
+  ClusterWorkers::Options o;
+  o.workers = options_.cluster_workers;
+  o.lease_ms = options_.lease_ms;
+  o.poll_ms = options_.poll_ms;
+  o.owner = options_.owner;
+  o.limits = options_.limits;
+  cluster_ = std::make_unique<ClusterWorkers>(
+      store_, *leases_, o,
+      [this](const std::string& id, const api::RunSpec& spec) { finalize(id, spec); });
+  cluster_->start();
+}
+
+void RunService::stop_cluster() {
+  if (cluster_) cluster_->stop();
+}
+
+void RunService::finalize(const std::string& id, const api::RunSpec& spec) {
+  store_.finish_run(id, summary_from_store(id, spec));
+}
+
+std::string RunService::summary_from_store(const std::string& id,
+                                           const api::RunSpec& spec) const {
+  api::json summary = api::json::object();
+  for (const Agent& agent : spec.agents) {
+    TrialFilter f;
+    f.agent_name = agent.name;
+    std::vector<Trial> trials;
+    for (const TrialRecord& t : store_.trials(id, f)) {
+      trials.push_back(api::trial_from_json(api::json::parse(t.data)));
+    }
+    summary[agent.name] = api::summary_to_json(summarize(spec.scenario, agent.name, trials));
+  }
+  return api::dump(summary);
 }
 
 std::string RunService::new_id() {
@@ -77,6 +138,7 @@ std::string RunService::new_id() {
 
 api::json RunService::submit(const api::json& request) {
   auto spec = std::make_shared<const api::RunSpec>(api::parse_run(request, options_.limits));
+  if (clustered()) return submit_shared(*spec);
   std::shared_ptr<void> ticket = take_cost(api::run_cost(*spec).evaluations);
   auto slot = queue_.reserve();
   if (!slot) {
@@ -92,6 +154,8 @@ api::json RunService::submit(const api::json& request) {
   row.config = api::dump(spec->config);
   row.config_hash = spec->config_hash;
   row.total = static_cast<int>(spec->agents.size()) * spec->repetitions;
+  row.agents = static_cast<int>(spec->agents.size());
+  row.repetitions = spec->repetitions;
   store_.create_run(row);
   if (!enqueue(std::move(*slot), id, spec, std::move(ticket))) {
     store_.delete_run(id);
@@ -101,6 +165,34 @@ api::json RunService::submit(const api::json& request) {
   out["id"] = id;
   out["status"] = kQueued;
   out["config_hash"] = spec->config_hash;
+  return out;
+}
+
+api::json RunService::submit_shared(const api::RunSpec& spec) {
+  // The database is the queue: --queue-size bounds the runs waiting in it,
+  // whichever server accepted them.
+  const auto counts = store_.count_by_status();
+  if (counts.at(kQueued) >= static_cast<int64_t>(queue_.capacity())) {
+    throw SaturatedError(503, "queue_full",
+                         "the shared run queue is full (" + std::to_string(counts.at(kQueued)) +
+                             " runs waiting, --queue-size " + std::to_string(queue_.capacity()) +
+                             "); retry later",
+                         10);
+  }
+  NewRun row;
+  row.id = new_id();
+  row.name = spec.name;
+  row.config = api::dump(spec.config);
+  row.config_hash = spec.config_hash;
+  row.total = static_cast<int>(spec.agents.size()) * spec.repetitions;
+  row.agents = static_cast<int>(spec.agents.size());
+  row.repetitions = spec.repetitions;
+  store_.create_run(row);
+  if (cluster_) cluster_->wake();
+  api::json out = api::json::object();
+  out["id"] = row.id;
+  out["status"] = kQueued;
+  out["config_hash"] = spec.config_hash;
   return out;
 }
 
@@ -143,6 +235,7 @@ unsigned long long RunService::queued_cost() const {
 }
 
 int RunService::resume_queued() {
+  if (clustered()) return 0;  // queued runs wait in the shared store's claims
   int resumed = 0;
   for (const RunRecord& r : store_.queued_runs()) {
     std::shared_ptr<const api::RunSpec> spec;
@@ -242,9 +335,9 @@ void RunService::execute(const std::string& id, const api::RunSpec& spec,
     store_.fail_run(id, kFailed, code_name(status.code), status.message);
     return;
   }
-  api::json summary = api::json::object();
-  for (const AgentSummary& s : result.summaries) summary[s.name] = api::summary_to_json(s);
-  store_.finish_run(id, api::dump(summary));
+  // From the stored trials, as on a shared store (summary_from_store): the
+  // same numbers whichever path ran them.
+  store_.finish_run(id, summary_from_store(id, spec));
 }
 
 api::json RunService::get(const std::string& id) const {
@@ -270,6 +363,7 @@ api::json RunService::list(int limit, int offset) const {
       runs[i]["agents"] = brief.value("agents", api::json::array());
       runs[i]["repetitions"] = brief.value("repetitions", api::json(nullptr));
     }
+    runs[i]["headline"] = headline(rows[i].summary);
   }
   return j;
 }
@@ -292,7 +386,12 @@ std::string RunService::remove(const std::string& id) {
   auto r = store_.get_run(id);
   if (!r) throw not_found(id);
   std::string before = r->status;
-  if (before == kQueued || before == kRunning) {
+  if ((before == kQueued || before == kRunning) && clustered()) {
+    // Claims go with the status change; this server's trials stop now, the
+    // others' at their next heartbeat (their records are refused).
+    store_.fail_run(id, kCancelled, "cancelled", "deleted by a client");
+    if (cluster_) cluster_->cancel_run(id);
+  } else if (before == kQueued || before == kRunning) {
     // Visible as cancelled while the worker reaches its next check.
     store_.fail_run(id, kCancelled, "cancelled", "deleted by a client");
     const auto result = queue_.cancel(id, options_.cancel_wait);
@@ -302,6 +401,42 @@ std::string RunService::remove(const std::string& id) {
   }
   if (!store_.delete_run(id)) throw not_found(id);
   return before;
+}
+
+api::json RunService::cancel(const std::string& id) {
+  auto r = store_.get_run(id);
+  if (!r) throw not_found(id);
+  if (r->status != kQueued && r->status != kRunning) {
+    throw api::ApiError(409, "run_finished",
+                        "run '" + id + "' is " + r->status + " already; there is nothing to cancel",
+                        "");
+  }
+  if (!store_.fail_run(id, kCancelled, "cancelled", "cancelled by a client")) {
+    // It finished (or went) between the read and the change.
+    r = store_.get_run(id);
+    if (!r) throw not_found(id);
+    throw api::ApiError(409, "run_finished",
+                        "run '" + id + "' is " + r->status + " already; there is nothing to cancel",
+                        "");
+  }
+  if (clustered()) {
+    if (cluster_) cluster_->cancel_run(id);
+  } else {
+    const auto result = queue_.cancel(id, options_.cancel_wait);
+    if (result == JobQueue::CancelResult::kStillRunning) {
+      log_line("run " + id + ": still running after the cancel wait; its late trials are refused");
+    }
+  }
+  // No trial is recorded once the status is cancelled, so this summary of
+  // the finished ones is final.
+  try {
+    const api::RunSpec spec = api::run_from_config(api::json::parse(r->config), options_.limits);
+    store_.set_cancelled_summary(id, summary_from_store(id, spec));
+  } catch (const api::ApiError& e) {
+    // A config this server's limits no longer accept: cancelled, no summary.
+    log_line("run " + id + ": no summary for the cancelled run: " + e.what());
+  }
+  return get(id);
 }
 
 }  // namespace efeplan::server

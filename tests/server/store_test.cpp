@@ -1,5 +1,11 @@
-// The SQLite run store on its own: migrations, transitions, one transaction
-// per trial, concurrent writers, recovery after a crash.
+// The run stores on their own: migrations, transitions, one transaction per
+// trial, concurrent writers, recovery after a crash. The tests of the Store
+// interface run against both stores (TEST_P, "sqlite" and "postgresql": a
+// real PostgreSQL 15 cluster in a temporary folder, skipped with the reason
+// where it cannot start); the claims and leases are PostgreSQL's; the file's
+// space and vacuuming are SQLite's.
+#include "efeplan/server/pg_store.hpp"
+#include "efeplan/server/sqlite_store.hpp"
 #include "efeplan/server/store.hpp"
 
 #include <gtest/gtest.h>
@@ -7,14 +13,23 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdio>
+#include <map>
+#include <memory>
+#include <set>
 #include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
 
 namespace fs = std::filesystem;
+#include "../common/pg_cluster.hpp"
+
+using efeplan::server::Claim;
 using efeplan::server::NewRun;
+using efeplan::server::PgStore;
+using efeplan::server::SqliteStore;
 using efeplan::server::Store;
 using efeplan::server::StoreError;
 using efeplan::server::TrialFilter;
@@ -69,11 +84,11 @@ std::string raw_query(const fs::path& db, const char* sql) {
 
 }  // namespace
 
-TEST(Store, CreatesFolderAndMigrates) {
+TEST(SqliteStore, CreatesFolderAndMigrates) {
   TempDir dir;
   const fs::path db = dir.path() / "nested" / "deeper" / "runs.db";
   {
-    Store store(db);
+    SqliteStore store(db);
     EXPECT_TRUE(fs::exists(db));
     EXPECT_EQ(store.schema_version(), efeplan::server::kSchemaVersion);
     EXPECT_EQ(store.journal_mode(), "wal");
@@ -81,24 +96,68 @@ TEST(Store, CreatesFolderAndMigrates) {
     EXPECT_EQ(store.integrity_check(), "ok");
   }
   // Reopening an up-to-date file is a no-op migration.
-  Store again(db);
+  SqliteStore again(db);
   EXPECT_EQ(again.schema_version(), efeplan::server::kSchemaVersion);
 }
 
-TEST(Store, RefusesNewerSchema) {
+TEST(SqliteStore, RefusesNewerSchema) {
   TempDir dir;
   const fs::path db = dir.path() / "runs.db";
-  { Store store(db); }
+  { SqliteStore store(db); }
   sqlite3* h = nullptr;
   ASSERT_EQ(sqlite3_open(db.c_str(), &h), SQLITE_OK);
   ASSERT_EQ(sqlite3_exec(h, "PRAGMA user_version = 99", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(h);
-  EXPECT_THROW(Store{db}, StoreError);
+  EXPECT_THROW(SqliteStore{db}, StoreError);
 }
 
-TEST(Store, RunLifecycle) {
-  TempDir dir;
-  Store store(dir.path() / "runs.db");
+namespace {
+
+// Both stores behind the interface: a SQLite file in a temporary folder, or
+// a fresh database on a PostgreSQL cluster of this test process's own.
+class StoreTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    if (GetParam() == "postgresql") {
+      pg_ = std::make_unique<efeplan::test::PgCluster>();
+      if (!pg_->ok()) GTEST_SKIP() << "PostgreSQL cannot start here: " << pg_->why();
+      uri_ = pg_->create_database("store_test");
+    }
+    reopen();
+  }
+  void reopen() {
+    store_.reset();
+    if (GetParam() == "postgresql") {
+      store_ = std::make_unique<PgStore>(uri_);
+    } else {
+      store_ = std::make_unique<SqliteStore>(dir_.path() / "runs.db");
+    }
+  }
+  // Rows of `table`, counted on a connection of its own.
+  std::string raw_count(const std::string& table) {
+    const std::string sql = "SELECT COUNT(*) FROM " + table;
+    if (GetParam() == "postgresql") return pg_->exec("store_test", sql);
+    return raw_query(dir_.path() / "runs.db", sql.c_str());
+  }
+  PgStore& pg_store() { return dynamic_cast<PgStore&>(*store_); }
+
+  TempDir dir_;
+  std::unique_ptr<efeplan::test::PgCluster> pg_;
+  std::string uri_;
+  std::unique_ptr<Store> store_;
+};
+
+}  // namespace
+
+namespace {
+std::string store_name(const ::testing::TestParamInfo<std::string>& p) { return p.param; }
+}  // namespace
+
+INSTANTIATE_TEST_SUITE_P(BothStores, StoreTest, ::testing::Values("sqlite", "postgresql"),
+                         store_name);
+
+TEST_P(StoreTest, RunLifecycle) {
+  Store& store = *store_;
   store.create_run(make_run("a", 2));
   auto r = store.get_run("a");
   ASSERT_TRUE(r);
@@ -146,12 +205,11 @@ TEST(Store, RunLifecycle) {
   EXPECT_FALSE(store.delete_run("a"));
   EXPECT_FALSE(store.get_run("a"));
   // The trials went with the run (foreign key, ON DELETE CASCADE).
-  EXPECT_EQ(raw_query(store.path(), "SELECT COUNT(*) FROM trials"), "0");
+  EXPECT_EQ(raw_count("trials"), "0");
 }
 
-TEST(Store, ListsNewestFirstWithPaging) {
-  TempDir dir;
-  Store store(dir.path() / "runs.db");
+TEST_P(StoreTest, ListsNewestFirstWithPaging) {
+  Store& store = *store_;
   for (int i = 0; i < 5; ++i) store.create_run(make_run("r" + std::to_string(i)));
   EXPECT_EQ(store.count_runs(), 5);
   auto page = store.list_runs(2, 0);
@@ -170,36 +228,33 @@ TEST(Store, ListsNewestFirstWithPaging) {
   EXPECT_EQ(store.count_by_status().at("queued"), 5);
 }
 
-TEST(Store, DuplicateIdIsRejected) {
-  TempDir dir;
-  Store store(dir.path() / "runs.db");
+TEST_P(StoreTest, DuplicateIdIsRejected) {
+  Store& store = *store_;
   store.create_run(make_run("same"));
   EXPECT_THROW(store.create_run(make_run("same")), StoreError);
   EXPECT_EQ(store.count_runs(), 1);
 }
 
-TEST(Store, DeletedRunRefusesLateTrials) {
-  TempDir dir;
-  Store store(dir.path() / "runs.db");
+TEST_P(StoreTest, DeletedRunRefusesLateTrials) {
+  Store& store = *store_;
   store.create_run(make_run("gone"));
   ASSERT_TRUE(store.mark_running("gone"));
   ASSERT_TRUE(store.delete_run("gone"));
   EXPECT_FALSE(store.record_trial("gone", make_trial(0, 0)));
   EXPECT_FALSE(store.finish_run("gone", "{}"));
-  EXPECT_EQ(raw_query(store.path(), "SELECT COUNT(*) FROM trials"), "0");
+  EXPECT_EQ(raw_count("trials"), "0");
 }
 
-TEST(Store, InterruptedRunsAreMarkedFailed) {
-  TempDir dir;
-  const fs::path db = dir.path() / "runs.db";
+TEST_P(StoreTest, InterruptedRunsAreMarkedFailed) {
   {
-    Store store(db);
-    store.create_run(make_run("r"));
-    store.create_run(make_run("q"));
-    ASSERT_TRUE(store.mark_running("r"));
-    ASSERT_TRUE(store.record_trial("r", make_trial(0, 0)));
+    Store& first = *store_;
+    first.create_run(make_run("r"));
+    first.create_run(make_run("q"));
+    ASSERT_TRUE(first.mark_running("r"));
+    ASSERT_TRUE(first.record_trial("r", make_trial(0, 0)));
   }
-  Store store(db);
+  reopen();
+  Store& store = *store_;
   EXPECT_EQ(store.mark_interrupted("the server stopped"), 1);
   const auto r = store.get_run("r");
   EXPECT_EQ(r->status, "failed");
@@ -209,9 +264,8 @@ TEST(Store, InterruptedRunsAreMarkedFailed) {
   EXPECT_EQ(store.get_run("q")->status, "queued");
 }
 
-TEST(Store, ConcurrentTrialWritersKeepProgressExact) {
-  TempDir dir;
-  Store store(dir.path() / "runs.db");
+TEST_P(StoreTest, ConcurrentTrialWritersKeepProgressExact) {
+  Store& store = *store_;
   constexpr int kThreads = 4, kPerThread = 25;
   store.create_run(make_run("c", kThreads * kPerThread));
   ASSERT_TRUE(store.mark_running("c"));
@@ -231,14 +285,243 @@ TEST(Store, ConcurrentTrialWritersKeepProgressExact) {
   EXPECT_EQ(store.count_trials("c"), kThreads * kPerThread);
 }
 
-TEST(Store, StoresArbitraryTextExactly) {
-  TempDir dir;
-  Store store(dir.path() / "runs.db");
+TEST_P(StoreTest, StoresArbitraryTextExactly) {
+  Store& store = *store_;
   NewRun run = make_run("t");
   run.name = std::string("quote ' \" and \0 nul", 19) + " and ünïcode; DROP TABLE runs; --";
   store.create_run(run);
   EXPECT_EQ(store.get_run("t")->name, run.name);
   EXPECT_EQ(store.count_runs(), 1);
+}
+
+TEST_P(StoreTest, RefusesNewerSchema) {
+  EXPECT_EQ(store_->schema_version(), efeplan::server::kSchemaVersion);
+  store_.reset();
+  if (GetParam() == "postgresql") {
+    pg_->exec("store_test", "UPDATE efeplan_schema SET version = 99");
+    EXPECT_THROW(PgStore{uri_}, StoreError);
+  } else {
+    sqlite3* h = nullptr;
+    const fs::path db = dir_.path() / "runs.db";
+    ASSERT_EQ(sqlite3_open(db.c_str(), &h), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(h, "PRAGMA user_version = 99", nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(h);
+    EXPECT_THROW(SqliteStore{db}, StoreError);
+  }
+}
+
+TEST_P(StoreTest, ReopeningMigratesNothing) {
+  store_->create_run(make_run("kept"));
+  reopen();
+  EXPECT_EQ(store_->schema_version(), efeplan::server::kSchemaVersion);
+  EXPECT_EQ(store_->count_runs(), 1);
+  EXPECT_TRUE(store_->ping());
+}
+
+TEST_P(StoreTest, CancelledRunKeepsItsTrialsAndSummary) {
+  Store& store = *store_;
+  store.create_run(make_run("c", 4));
+  ASSERT_TRUE(store.mark_running("c"));
+  ASSERT_TRUE(store.record_trial("c", make_trial(0, 0)));
+  EXPECT_FALSE(store.set_cancelled_summary("c", "{}"));  // not cancelled yet
+  ASSERT_TRUE(store.fail_run("c", "cancelled", "cancelled", "by a test"));
+  EXPECT_FALSE(store.record_trial("c", make_trial(0, 1)));  // nothing after the cancel
+  EXPECT_TRUE(store.set_cancelled_summary("c", R"({"EFE1":{"repetitions":1}})"));
+  const auto r = store.get_run("c");
+  EXPECT_EQ(r->status, "cancelled");
+  EXPECT_EQ(r->completed, 1);
+  EXPECT_EQ(r->summary.value_or(""), R"({"EFE1":{"repetitions":1}})");
+  EXPECT_EQ(store.count_trials("c"), 1);
+  // The listing carries the summary (RunService takes its headline).
+  const auto page = store.list_runs(10, 0);
+  ASSERT_EQ(page.size(), 1U);
+  EXPECT_EQ(page[0].summary.value_or(""), R"({"EFE1":{"repetitions":1}})");
+  EXPECT_FALSE(store.fail_run("c", "failed", "x", "y"));  // cancelled stays cancelled
+}
+
+TEST_P(StoreTest, ListingReducesTheConfigAlike) {
+  NewRun run = make_run("agents");
+  run.config = R"({"agents":[{"name":"EFE1","x":1},{"name":"EF\"E2"}],"repetitions":7,"seed":3})";
+  store_->create_run(run);
+  const auto page = store_->list_runs(1, 0);
+  ASSERT_EQ(page.size(), 1U);
+  EXPECT_EQ(page[0].config, R"({"agents":["EFE1","EF\"E2"],"repetitions":7})");
+}
+
+TEST_P(StoreTest, SweepsAreStoredListedAndDeleted) {
+  Store& store = *store_;
+  store.create_sweep("s1", "first", R"({"grid":[]})", {"a1", "a2", "a3"});
+  store.create_sweep("s2", std::string("n\0ul", 4), "{}", {});
+  EXPECT_EQ(store.count_sweeps(), 2);
+  const auto s = store.get_sweep("s1");
+  ASSERT_TRUE(s);
+  EXPECT_EQ(s->name, "first");
+  EXPECT_EQ(s->spec, R"({"grid":[]})");
+  EXPECT_EQ(s->run_ids, (std::vector<std::string>{"a1", "a2", "a3"}));
+  EXPECT_GT(s->created_ms, 0);
+  const auto list = store.list_sweeps(10, 0);
+  ASSERT_EQ(list.size(), 2U);
+  EXPECT_EQ(list[0].id, "s2");  // newest first
+  EXPECT_EQ(list[0].name, std::string("n\0ul", 4));
+  EXPECT_TRUE(list[0].run_ids.empty());
+  EXPECT_THROW(store.create_sweep("s1", "again", "{}", {}), StoreError);
+  EXPECT_THROW(store.create_sweep("s3", "bad id", "{}", {"a\"b"}), StoreError);
+  EXPECT_TRUE(store.delete_sweep("s1"));
+  EXPECT_FALSE(store.delete_sweep("s1"));
+  EXPECT_FALSE(store.get_sweep("s1"));
+}
+
+// --- PostgreSQL's claims and leases ---
+
+namespace {
+
+class PgClaims : public StoreTest {};
+
+}  // namespace
+
+INSTANTIATE_TEST_SUITE_P(PostgreSQL, PgClaims, ::testing::Values("postgresql"),
+                         store_name);
+
+TEST_P(PgClaims, TrialsAreClaimedInOrderOnceEach) {
+  PgStore& store = pg_store();
+  NewRun run = make_run("r", 4);
+  run.agents = 2;
+  run.repetitions = 2;
+  store.create_run(run);
+  store.create_run(make_run("later", 1));
+  // Repetition-major within the oldest run: (0,0), (1,0), (0,1), (1,1).
+  std::vector<std::pair<int, int>> order;
+  for (int i = 0; i < 4; ++i) {
+    const auto c = store.claim(i % 2 == 0 ? "A" : "B", 60000);
+    ASSERT_TRUE(c);
+    EXPECT_EQ(c->run_id, "r");
+    EXPECT_EQ(c->total, 4);
+    EXPECT_FALSE(c->finalize);
+    EXPECT_EQ(c->config, R"({"repetitions":2})");
+    order.emplace_back(c->agent, c->rep);
+  }
+  EXPECT_EQ(order, (std::vector<std::pair<int, int>>{{0, 0}, {1, 0}, {0, 1}, {1, 1}}));
+  EXPECT_EQ(store.get_run("r")->status, "running");
+  // Every trial of r is held: the next claim is the later run's.
+  const auto next = store.claim("A", 60000);
+  ASSERT_TRUE(next);
+  EXPECT_EQ(next->run_id, "later");
+  EXPECT_FALSE(store.claim("A", 60000));
+  // A's claims, as renew reports them.
+  const auto held = store.renew("A", 60000);
+  EXPECT_EQ(std::set<std::string>(held.begin(), held.end()),
+            (std::set<std::string>{"r/0/0", "r/0/1", "later/0/0"}));
+  // B may not record A's trial; A may.
+  TrialRecord t = make_trial(0, 0);
+  EXPECT_FALSE(store.record_claimed("B", "r", t).stored);
+  const auto rec = store.record_claimed("A", "r", t);
+  EXPECT_TRUE(rec.stored);
+  EXPECT_EQ(rec.completed, 1);
+  EXPECT_EQ(rec.total, 4);
+  EXPECT_FALSE(store.record_claimed("A", "r", t).stored);  // its claim is gone
+  EXPECT_EQ(store.count_trials("r"), 1);
+  EXPECT_EQ(raw_count("claims"), "4");
+}
+
+TEST_P(PgClaims, AnExpiredLeaseIsTakenOverAndTheOldOwnerRefused) {
+  PgStore& store = pg_store();
+  store.create_run(make_run("r", 1));
+  ASSERT_TRUE(store.claim("dead", 300));
+  EXPECT_FALSE(store.claim("alive", 300));  // leased
+  // Bounded wait for the lease to pass on the database's clock.
+  std::optional<Claim> taken;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (!taken && std::chrono::steady_clock::now() < deadline) {
+    taken = store.claim("alive", 60000);
+    if (!taken) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(taken);
+  EXPECT_EQ(taken->rep, 0);
+  EXPECT_TRUE(store.renew("dead", 300).empty());
+  EXPECT_FALSE(store.record_claimed("dead", "r", make_trial(0, 0)).stored);
+  const auto rec = store.record_claimed("alive", "r", make_trial(0, 0));
+  EXPECT_TRUE(rec.stored);
+  EXPECT_EQ(rec.completed, rec.total);
+  // All stored, no summary: once the run has been quiet for a lease, an idle
+  // claimer is told to finish it, and only one claimer at a time.
+  std::optional<Claim> fin;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (!fin && std::chrono::steady_clock::now() < until) {
+    fin = store.claim("other", 300);
+    if (!fin) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(fin);
+  EXPECT_TRUE(fin->finalize);
+  EXPECT_EQ(fin->run_id, "r");
+  EXPECT_FALSE(store.claim("third", 300));  // not again within the lease
+  EXPECT_TRUE(store.finish_run("r", "{}"));
+  EXPECT_EQ(store.get_run("r")->status, "done");
+}
+
+TEST_P(PgClaims, CancellingRemovesTheClaimsOfEveryServer) {
+  PgStore& store = pg_store();
+  store.create_run(make_run("r", 3));
+  ASSERT_TRUE(store.claim("A", 60000));
+  ASSERT_TRUE(store.claim("B", 60000));
+  ASSERT_TRUE(store.fail_run("r", "cancelled", "cancelled", "test"));
+  EXPECT_TRUE(store.renew("A", 60000).empty());  // A's worker learns it at its heartbeat
+  EXPECT_TRUE(store.renew("B", 60000).empty());
+  EXPECT_FALSE(store.record_claimed("A", "r", make_trial(0, 0)).stored);
+  EXPECT_FALSE(store.claim("C", 60000));
+  EXPECT_EQ(raw_count("claims"), "0");
+}
+
+TEST_P(PgClaims, ConcurrentClaimersStoreEveryTrialExactlyOnce) {
+  PgStore& store = pg_store();
+  constexpr int kTrials = 120, kServers = 4;
+  store.create_run(make_run("many", kTrials));
+  std::atomic<int> stored{0};
+  std::atomic<int> finals{0};
+  std::vector<std::thread> servers;
+  for (int s = 0; s < kServers; ++s) {
+    servers.emplace_back([&, s] {
+      const std::string owner = "server-" + std::to_string(s);
+      for (int guard = 0; guard < 10 * kTrials; ++guard) {
+        const auto c = store.claim(owner, 60000);
+        if (!c) return;
+        const auto r = store.record_claimed(owner, c->run_id, make_trial(c->agent, c->rep));
+        if (r.stored) ++stored;
+        if (r.stored && r.completed == r.total) ++finals;
+      }
+    });
+  }
+  for (auto& t : servers) t.join();
+  EXPECT_EQ(stored.load(), kTrials);
+  EXPECT_EQ(finals.load(), 1);  // exactly one server sees the last trial
+  EXPECT_EQ(store.get_run("many")->completed, kTrials);
+  EXPECT_EQ(store.count_trials("many"), kTrials);
+  EXPECT_EQ(raw_count("claims"), "0");
+}
+
+TEST_P(PgClaims, AStatementSurvivesARestartOfPostgreSQL) {
+  PgStore& store = pg_store();
+  store.create_run(make_run("before"));
+  ASSERT_TRUE(store.ping());  // a pooled connection exists
+  // Down and up again: the pooled connections are dead; the next statement
+  // reconnects (retrying while the server starts).
+  ASSERT_TRUE(pg_->restart()) << "PostgreSQL did not come back";
+  EXPECT_EQ(store.count_runs(), 1);
+  store.create_run(make_run("after"));
+  EXPECT_EQ(store.count_runs(), 2);
+  // While it is down, a statement gives up after retry_ms as busy (503).
+  PgStore::Options quick;
+  quick.retry_ms = 300;
+  PgStore short_wait(uri_, quick);
+  ASSERT_TRUE(pg_->stop());
+  try {
+    (void)short_wait.count_runs();
+    ADD_FAILURE() << "a query answered with the database down";
+  } catch (const StoreError& e) {
+    EXPECT_TRUE(e.busy()) << e.what();
+  }
+  EXPECT_FALSE(short_wait.ping());
+  ASSERT_TRUE(pg_->start_again());
+  EXPECT_EQ(short_wait.count_runs(), 2);
 }
 
 namespace {
@@ -264,7 +547,7 @@ std::uintmax_t db_bytes(const fs::path& db) {
 }
 
 // Trials of about 40 KB each (overflow pages, as real trajectories are).
-void store_big_run(Store& store, const std::string& id, int trials) {
+void store_big_run(SqliteStore& store, const std::string& id, int trials) {
   store.create_run(make_run(id, trials));
   ASSERT_TRUE(store.mark_running(id));
   for (int i = 0; i < trials; ++i) {
@@ -276,10 +559,10 @@ void store_big_run(Store& store, const std::string& id, int trials) {
 
 }  // namespace
 
-TEST(Store, DeletingARunGivesItsSpaceBackToTheFileSystem) {
+TEST(SqliteStore, DeletingARunGivesItsSpaceBackToTheFileSystem) {
   TempDir dir;
   const fs::path db = dir.path() / "runs.db";
-  Store store(db);
+  SqliteStore store(db);
   EXPECT_EQ(raw_query(db, "PRAGMA auto_vacuum"), "2");  // incremental
   store_big_run(store, "small", 2);
   const std::uintmax_t with_small = db_bytes(db);
@@ -296,17 +579,17 @@ TEST(Store, DeletingARunGivesItsSpaceBackToTheFileSystem) {
   EXPECT_EQ(store.integrity_check(), "ok");
 }
 
-TEST(Store, AnOlderFileWithoutAutoVacuumIsConvertedOnce) {
+TEST(SqliteStore, AnOlderFileWithoutAutoVacuumIsConvertedOnce) {
   TempDir dir;
   const fs::path db = dir.path() / "runs.db";
   {
-    Store store(db);
+    SqliteStore store(db);
     store_big_run(store, "kept", 3);
   }
   // As a file made before the store set auto_vacuum: none.
   raw_exec(db, "PRAGMA auto_vacuum = NONE; VACUUM;");
   ASSERT_EQ(raw_query(db, "PRAGMA auto_vacuum"), "0");
-  Store store(db);
+  SqliteStore store(db);
   EXPECT_EQ(raw_query(db, "PRAGMA auto_vacuum"), "2");
   EXPECT_EQ(store.count_trials("kept"), 3);
   EXPECT_EQ(store.integrity_check(), "ok");

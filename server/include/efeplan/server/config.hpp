@@ -26,6 +26,7 @@ struct Config {
   std::string allowed_origins;  // comma-separated Origins allowed (besides the server's own)
   int header_timeout_ms = 10000;   // a request's head, from its first byte
   int request_timeout_ms = 30000;  // its body, and writing its response
+  int lease_ms = 10000;         // PostgreSQL: how long a claimed trial stays a server's
   int workers = 1;              // run workers: runs executing at once
   int run_threads = 1;          // threads per run (trials of one run in parallel)
   std::size_t queue_size = 16;  // runs that may wait

@@ -88,6 +88,8 @@ class Routes {
                const Params&) const;
   void delete_run(const httplib::Request&, httplib::Response&, const std::string&,
                   const Params&) const;
+  void cancel_run(const httplib::Request&, httplib::Response&, const std::string&,
+                  const Params&) const;
   void trajectories(const httplib::Request&, httplib::Response&, const std::string&,
                     const Params&) const;
   void dashboard(const httplib::Request&, httplib::Response&, const std::string&,

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "efeplan/api/api.hpp"
+#include "efeplan/server/cluster.hpp"
 #include "efeplan/server/queue.hpp"
 #include "efeplan/server/store.hpp"
 
@@ -40,9 +41,26 @@ class RunService {
     // or executing; a run that would take it past this is refused with 503
     // and Retry-After. 0: no limit.
     unsigned long long max_queued_cost = 0;
+    // On a shared store (PostgreSQL): this server's trial workers, their
+    // lease and how often an idle one asks for work.
+    int cluster_workers = 1;
+    int lease_ms = 10000;
+    int poll_ms = 100;
+    std::string owner;  // empty: make_owner_name()
   };
 
   RunService(Store& store, JobQueue& queue, Options options);
+  ~RunService();
+  RunService(const RunService&) = delete;
+  RunService& operator=(const RunService&) = delete;
+
+  // A shared store (Store::leases()): runs are not executed by this
+  // process's job queue but trial by trial by the ClusterWorkers of every
+  // server on the database. start_cluster() starts this server's;
+  // stop_cluster() stops them, giving their claims back.
+  [[nodiscard]] bool clustered() const { return leases_ != nullptr; }
+  void start_cluster();
+  void stop_cluster();
 
   // POST /v1/runs: {"id", "status": "queued", "config_hash"}. Throws ApiError
   // (422 for a bad request, 503 SaturatedError when the queue is full); on any
@@ -64,6 +82,17 @@ class RunService {
   // DELETE /v1/runs/{id}: cancels it if queued or running, then removes it.
   // Returns the status it had. Throws 404.
   std::string remove(const std::string& id);
+  // POST /v1/runs/{id}/cancel: a queued or running run stops (on every
+  // server) and becomes cancelled, keeping its finished trials and their
+  // summary. Returns the run as GET shows it; throws 404, or 409 when the
+  // run has finished already.
+  api::json cancel(const std::string& id);
+  // The summary ({agent name: summary_to_json}) of the trials the store
+  // holds for the run, each agent's in repetition order: the one function
+  // every path uses, so a summary is the same whichever server or store
+  // ran the trials.
+  [[nodiscard]] std::string summary_from_store(const std::string& id,
+                                               const api::RunSpec& spec) const;
   // The summed cost of the runs queued or executing (step evaluations).
   [[nodiscard]] unsigned long long queued_cost() const;
 
@@ -72,6 +101,9 @@ class RunService {
   bool enqueue(JobQueue::Reservation&& slot, const std::string& id,
                const std::shared_ptr<const api::RunSpec>& spec, std::shared_ptr<void> ticket);
   std::string new_id();
+  api::json submit_shared(const api::RunSpec& spec);
+  // Every trial is stored (shared store): the summary, and done.
+  void finalize(const std::string& id, const api::RunSpec& spec);
   // Takes `cost` from the queued-cost budget; the returned ticket gives it
   // back when the run's job is done or dropped. Throws SaturatedError.
   std::shared_ptr<void> take_cost(unsigned long long cost);
@@ -79,6 +111,8 @@ class RunService {
   Store& store_;
   JobQueue& queue_;
   Options options_;
+  TrialLeases* leases_ = nullptr;
+  std::unique_ptr<ClusterWorkers> cluster_;
   std::mutex id_mutex_;
   std::mt19937_64 id_rng_;
   std::shared_ptr<std::mutex> cost_mutex_ = std::make_shared<std::mutex>();
