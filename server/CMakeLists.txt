@@ -36,6 +36,7 @@ if(TARGET efeplan::api)
     src/http.cpp
     src/runs.cpp
     src/cluster.cpp
+    src/sweeps.cpp
     src/routes.cpp
   )
   add_library(efeplan::server ALIAS efeplan_server_lib)

@@ -84,6 +84,23 @@ int ClusterWorkers::in_flight() const {
   return static_cast<int>(flights_.size());
 }
 
+ClusterWorkers::Stats ClusterWorkers::stats() const {
+  Stats s;
+  s.recorded = recorded_.load();
+  s.store_seconds = static_cast<double>(store_ns_.load()) * 1e-9;
+  s.simulate_seconds = static_cast<double>(simulate_ns_.load()) * 1e-9;
+  return s;
+}
+
+namespace {
+
+long long ns_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0)
+      .count();
+}
+
+}  // namespace
+
 void ClusterWorkers::idle_wait(int ms) {
   std::unique_lock lock(mutex_);
   wake_.wait_for(lock, std::chrono::milliseconds(ms), [&] { return woken_ || stopping_.load(); });
@@ -110,7 +127,9 @@ void ClusterWorkers::worker_loop() {
   while (!stopping_.load()) {
     std::optional<Claim> claim;
     try {
+      const auto t0 = std::chrono::steady_clock::now();
       claim = leases_.claim(options_.owner, options_.lease_ms);
+      if (claim) store_ns_ += ns_since(t0);
       if (reported) log_line("cluster: the database answers again");
       reported = false;
     } catch (const StoreError& e) {
@@ -160,6 +179,7 @@ void ClusterWorkers::run_claim(const Claim& claim) {
     flights_.push_back(flight);
   }
   Trial trial;
+  const auto sim0 = std::chrono::steady_clock::now();
   try {
     simulate_trial(spec->scenario, spec->agents[agent_index],
                    derive_seed(spec->seed, static_cast<uint64_t>(claim.rep)), trial,
@@ -167,6 +187,7 @@ void ClusterWorkers::run_claim(const Claim& claim) {
   } catch (const std::exception& e) {
     trial.status = Status::Error(Code::kInvalidArgument, std::string("trial failed: ") + e.what());
   }
+  simulate_ns_ += ns_since(sim0);
   {
     std::lock_guard lock(mutex_);
     flights_.erase(std::remove(flights_.begin(), flights_.end(), flight), flights_.end());
@@ -187,7 +208,10 @@ void ClusterWorkers::run_claim(const Claim& claim) {
   rec.ok = trial.status.ok();
   rec.message = trial.status.message;
   rec.data = api::dump(api::trial_to_json(trial));
+  const auto t0 = std::chrono::steady_clock::now();
   const Recorded r = leases_.record_claimed(options_.owner, claim.run_id, rec);
+  store_ns_ += ns_since(t0);
+  if (r.stored) ++recorded_;
   if (r.stored && r.completed >= r.total) finalize_(claim.run_id, *spec);
 }
 

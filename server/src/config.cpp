@@ -146,6 +146,12 @@ const std::vector<Option>& options() {
        [](Config& c, const std::string&, long long v) {
          c.max_run_values = static_cast<unsigned long long>(v);
        }},
+      {"max-sweep-points", "EFEPLAN_MAX_SWEEP_POINTS", Kind::kInt, 1, 100000,
+       "runs one sweep may make (the product of its grid's value lists); beyond, POST "
+       "/v1/sweeps answers 422 (default 256)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_sweep_points = static_cast<int>(v);
+       }},
       {"max-queued-cost", "EFEPLAN_MAX_QUEUED_COST", Kind::kSize, 0, 1LL << 62,
        "summed cost (as --max-run-cost) of the runs queued or executing; a run past it is "
        "refused with 503 and Retry-After (one run alone always fits); 0: none "
@@ -318,6 +324,7 @@ std::string describe(const Config& c) {
       << "  max-body        " << c.max_body << "\n"
       << "  max-run-cost    " << c.max_run_cost << "\n"
       << "  max-run-values  " << c.max_run_values << "\n"
+      << "  max-sweep-points " << c.max_sweep_points << "\n"
       << "  max-queued-cost " << c.max_queued_cost << "\n"
       << "  keep-alive-max  " << c.keep_alive_max << "\n"
       << "  shutdown-timeout-ms " << c.shutdown_timeout_ms << "\n"

@@ -169,6 +169,7 @@ Routes::Routes(const Config& config, Store& store, JobQueue& queue, RunService& 
       store_(store),
       queue_(queue),
       runs_(runs),
+      sweeps_(store, runs, SweepService::Options{limits_from(config), config.max_sweep_points}),
       metrics_(metrics),
       static_assets_(config.web_root),
       openapi_text_(api::dump(api::openapi_document(limits_))),
@@ -413,6 +414,20 @@ void Routes::metrics_text(Response& res) const {
                     "Summed cost of the runs queued or executing, in planner step evaluations "
                     "(at most --max-queued-cost).",
                     "", static_cast<double>(runs_.queued_cost())});
+  if (const auto cs = runs_.cluster_stats()) {
+    // A shared store (PostgreSQL): this server's trial workers.
+    gauges.push_back({"efeplan_cluster_trials_in_flight", "Trials this server is simulating now.",
+                      "", static_cast<double>(runs_.cluster_in_flight())});
+    gauges.push_back({"efeplan_cluster_trials_recorded",
+                      "Trials this server has stored since it started.", "",
+                      static_cast<double>(cs->recorded)});
+    gauges.push_back({"efeplan_cluster_store_seconds",
+                      "Seconds this server's trial workers spent claiming and recording trials.",
+                      "", cs->store_seconds});
+    gauges.push_back({"efeplan_cluster_simulate_seconds",
+                      "Seconds this server's trial workers spent simulating trials.", "",
+                      cs->simulate_seconds});
+  }
   if (front_door_stats_) {
     const FrontDoor::Stats fd = front_door_stats_();
     gauges.push_back({"efeplan_http_open_connections", "Open client connections.", "",
@@ -450,6 +465,10 @@ const std::vector<Route>& route_table() {
       {"DELETE", "/v1/runs/{id}", false, Auth::kKey, &Routes::delete_run},
       {"POST", "/v1/runs/{id}/cancel", false, Auth::kKey, &Routes::cancel_run},
       {"GET", "/v1/runs/{id}/trajectories", false, Auth::kKey, &Routes::trajectories},
+      {"POST", "/v1/sweeps", true, Auth::kKey, &Routes::submit_sweep},
+      {"GET", "/v1/sweeps", false, Auth::kKey, &Routes::list_sweeps},
+      {"GET", "/v1/sweeps/{id}", false, Auth::kKey, &Routes::get_sweep},
+      {"DELETE", "/v1/sweeps/{id}", false, Auth::kKey, &Routes::delete_sweep},
       // The dashboard's page; its other files go through the static route
       // registered after the table (the same handler).
       {"GET", "/", false, Auth::kOpen, &Routes::dashboard},
@@ -582,6 +601,31 @@ void Routes::delete_run(const Request&, Response& res, const std::string&,
                         const Params& params) const {
   runs_.remove(params.at(0));
   res.status = 204;  // removed; no body (the OpenAPI document's deleteRun)
+}
+
+void Routes::submit_sweep(const Request&, Response& res, const std::string& body,
+                          const Params&) const {
+  const json accepted = sweeps_.submit(api::parse_body(body, limits_));
+  res.set_header("Location", "/v1/sweeps/" + accepted.at("id").get<std::string>());
+  send_json(res, 202, accepted);
+}
+
+void Routes::list_sweeps(const Request& req, Response& res, const std::string&,
+                         const Params&) const {
+  const int limit = int_param(req, "limit", 20, 1, 100);
+  const int offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
+  send_json(res, 200, sweeps_.list(limit, offset));
+}
+
+void Routes::get_sweep(const Request&, Response& res, const std::string&,
+                       const Params& params) const {
+  send_json(res, 200, sweeps_.get(params.at(0)));
+}
+
+void Routes::delete_sweep(const Request&, Response& res, const std::string&,
+                          const Params& params) const {
+  sweeps_.remove(params.at(0));
+  res.status = 204;
 }
 
 void Routes::cancel_run(const Request&, Response& res, const std::string&,

@@ -105,6 +105,11 @@ void RunService::start_cluster() {
   cluster_->start();
 }
 
+std::optional<ClusterWorkers::Stats> RunService::cluster_stats() const {
+  if (!cluster_) return std::nullopt;
+  return cluster_->stats();
+}
+
 void RunService::stop_cluster() {
   if (cluster_) cluster_->stop();
 }
@@ -138,7 +143,7 @@ std::string RunService::new_id() {
 
 api::json RunService::submit(const api::json& request) {
   auto spec = std::make_shared<const api::RunSpec>(api::parse_run(request, options_.limits));
-  if (clustered()) return submit_shared(*spec);
+  if (clustered()) return submit_shared(*spec, true);
   std::shared_ptr<void> ticket = take_cost(api::run_cost(*spec).evaluations);
   auto slot = queue_.reserve();
   if (!slot) {
@@ -168,11 +173,16 @@ api::json RunService::submit(const api::json& request) {
   return out;
 }
 
-api::json RunService::submit_shared(const api::RunSpec& spec) {
+api::json RunService::submit_point(const api::json& request) {
+  if (!clustered()) return submit(request);
+  return submit_shared(api::parse_run(request, options_.limits), false);
+}
+
+api::json RunService::submit_shared(const api::RunSpec& spec, bool bounded_by_queue) {
   // The database is the queue: --queue-size bounds the runs waiting in it,
   // whichever server accepted them.
-  const auto counts = store_.count_by_status();
-  if (counts.at(kQueued) >= static_cast<int64_t>(queue_.capacity())) {
+  const auto counts = bounded_by_queue ? store_.count_by_status() : std::map<std::string, int64_t>{};
+  if (bounded_by_queue && counts.at(kQueued) >= static_cast<int64_t>(queue_.capacity())) {
     throw SaturatedError(503, "queue_full",
                          "the shared run queue is full (" + std::to_string(counts.at(kQueued)) +
                              " runs waiting, --queue-size " + std::to_string(queue_.capacity()) +

@@ -55,3 +55,11 @@ if(TARGET efeplan-server)
     PRIVATE efeplan::server GTest::gtest_main efeplan::warnings)
   gtest_discover_tests(efeplan_server_route_tests PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
 endif()
+
+if(TARGET efeplan-server)
+  # Several servers on one real PostgreSQL 15 database (a cluster of the
+  # test's own; skipped with the reason where PostgreSQL cannot start), and
+  # cancelling on both stores.
+  efeplan_server_process_tests(efeplan_server_cluster_tests cluster_test.cpp SERIAL)
+  target_link_libraries(efeplan_server_cluster_tests PRIVATE PkgConfig::LIBPQ)
+endif()

@@ -80,7 +80,7 @@ TEST(RouteTable, AdmissionCountsExactlyTheComputeRoutes) {
           << other << " " << path;
     }
   }
-  EXPECT_EQ(compute, 5);  // filter, efe, plan, landscape, runs
+  EXPECT_EQ(compute, 6);  // filter, efe, plan, landscape, runs, sweeps
   for (const char* path : {"/v1/plan/", "/v1/plan/x", "/v1/runs/x", "/v1/runs/", "/v1/plans",
                            "/v1//plan", "/v1/planx", "/", ""}) {
     EXPECT_FALSE(efeplan::server::is_compute_request("POST", path)) << path;

@@ -50,6 +50,15 @@ class ClusterWorkers {
   // Trials of `run_id` in flight here stop at their next planning step.
   void cancel_run(const std::string& run_id);
   [[nodiscard]] int in_flight() const;
+  // Since start: trials this server stored, and the seconds its workers
+  // spent in the store (claims and records: the per-trial overhead) and in
+  // simulating.
+  struct Stats {
+    long long recorded = 0;
+    double store_seconds = 0;
+    double simulate_seconds = 0;
+  };
+  [[nodiscard]] Stats stats() const;
   [[nodiscard]] const std::string& owner() const { return options_.owner; }
 
  private:
@@ -72,6 +81,9 @@ class ClusterWorkers {
   Options options_;
   Finalize finalize_;
   std::atomic<bool> stopping_{false};
+  std::atomic<long long> recorded_{0};
+  std::atomic<long long> store_ns_{0};
+  std::atomic<long long> simulate_ns_{0};
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   bool woken_ = false;

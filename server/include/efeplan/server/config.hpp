@@ -40,6 +40,7 @@ struct Config {
   // executing together; 0: no limit.
   unsigned long long max_run_cost = 2'000'000'000ULL;
   unsigned long long max_run_values = 50'000'000ULL;
+  int max_sweep_points = 256;   // runs one sweep may make
   unsigned long long max_queued_cost = 8'000'000'000ULL;
   int keep_alive_max = 100;        // requests per connection
   int shutdown_timeout_ms = 5000;  // bound for in-flight work on SIGINT/SIGTERM

@@ -21,6 +21,7 @@
 #include "efeplan/server/runs.hpp"
 #include "efeplan/server/static_assets.hpp"
 #include "efeplan/server/store.hpp"
+#include "efeplan/server/sweeps.hpp"
 
 namespace efeplan::server {
 
@@ -88,6 +89,14 @@ class Routes {
                const Params&) const;
   void delete_run(const httplib::Request&, httplib::Response&, const std::string&,
                   const Params&) const;
+  void submit_sweep(const httplib::Request&, httplib::Response&, const std::string&,
+                    const Params&) const;
+  void list_sweeps(const httplib::Request&, httplib::Response&, const std::string&,
+                   const Params&) const;
+  void get_sweep(const httplib::Request&, httplib::Response&, const std::string&,
+                 const Params&) const;
+  void delete_sweep(const httplib::Request&, httplib::Response&, const std::string&,
+                    const Params&) const;
   void cancel_run(const httplib::Request&, httplib::Response&, const std::string&,
                   const Params&) const;
   void trajectories(const httplib::Request&, httplib::Response&, const std::string&,
@@ -104,6 +113,7 @@ class Routes {
   Store& store_;
   JobQueue& queue_;
   RunService& runs_;
+  mutable SweepService sweeps_;
   Metrics& metrics_;
   StaticAssets static_assets_;
   std::string openapi_text_;

@@ -61,11 +61,17 @@ class RunService {
   [[nodiscard]] bool clustered() const { return leases_ != nullptr; }
   void start_cluster();
   void stop_cluster();
+  // The trial workers' figures (nullopt unless clustered and started).
+  [[nodiscard]] std::optional<ClusterWorkers::Stats> cluster_stats() const;
+  [[nodiscard]] int cluster_in_flight() const { return cluster_ ? cluster_->in_flight() : 0; }
 
   // POST /v1/runs: {"id", "status": "queued", "config_hash"}. Throws ApiError
   // (422 for a bad request, 503 SaturatedError when the queue is full); on any
   // failure nothing is left in the store.
   api::json submit(const api::json& request);
+  // A sweep's point: as submit(), but on a shared store the runs a sweep
+  // adds are bounded by the sweep's own limits, not --queue-size.
+  api::json submit_point(const api::json& request);
 
   // Start-up: queued runs of an earlier process go back on the queue (from
   // their stored config). Returns how many.
@@ -101,7 +107,7 @@ class RunService {
   bool enqueue(JobQueue::Reservation&& slot, const std::string& id,
                const std::shared_ptr<const api::RunSpec>& spec, std::shared_ptr<void> ticket);
   std::string new_id();
-  api::json submit_shared(const api::RunSpec& spec);
+  api::json submit_shared(const api::RunSpec& spec, bool bounded_by_queue);
   // Every trial is stored (shared store): the summary, and done.
   void finalize(const std::string& id, const api::RunSpec& spec);
   // Takes `cost` from the queued-cost budget; the returned ticket gives it
