@@ -2,6 +2,8 @@
 #
 #   docker build -t efeplan .
 #   docker run -p 8080:8080 -v efeplan-data:/data efeplan
+#   docker run -p 8080:8080 efeplan --db postgresql://efeplan@db.example:5432/efeplan
+#     (several servers on one PostgreSQL database: docs/deploy.md)
 #
 # The build stage installs what it needs with the project's own
 # scripts/bootstrap.sh, builds the release preset and runs the fast tests
@@ -37,7 +39,7 @@ FROM debian:bookworm-slim
 # libgcc-s1 and libc6 are in the base image already.
 RUN apt-get -o Acquire::Retries=3 update \
  && DEBIAN_FRONTEND=noninteractive apt-get -o Acquire::Retries=3 install -y --no-install-recommends \
-      libnlopt-cxx0 libcpp-httplib0.11 libsqlite3-0 libssl3 zlib1g libbrotli1 \
+      libnlopt-cxx0 libcpp-httplib0.11 libsqlite3-0 libpq5 libssl3 zlib1g libbrotli1 \
  && apt-get clean \
  && rm -rf /var/lib/apt/lists/* \
  && groupadd --system --gid 10001 efeplan \
