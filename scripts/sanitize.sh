@@ -56,7 +56,7 @@ jobs=${EFEPLAN_SANITIZE_JOBS:-2}
 # queue's workers, DELETE and SIGTERM racing running runs, the concurrent
 # plan requests on the HTTP thread pool, and the front door's admission and
 # connection limits with many clients at once.
-TSAN_TESTS=${EFEPLAN_TSAN_TESTS:-'^(JobQueue|Store|Runs|Robustness|FrontDoor)\.|Concurrent'}
+TSAN_TESTS=${EFEPLAN_TSAN_TESTS:-'^(JobQueue|SqliteStore|BothStores/StoreTest|PostgreSQL/PgClaims|Cluster|Runs|Robustness|FrontDoor)\.|Concurrent'}
 
 sup="$root/tests/sanitizers"
 

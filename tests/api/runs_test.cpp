@@ -228,6 +228,35 @@ TEST(Runs, TrialAndSummaryJsonCarryTheResults) {
   EXPECT_NO_THROW(api::dump(sj));
 }
 
+TEST(Runs, AStoredTrialReadsBackToTheSameSummaryBitForBit) {
+  // The server summarises the trials it stored (their JSON text, parsed
+  // back): that summary must be the one of the trials in memory, every
+  // field, timing included (the same numbers, stored and read back).
+  const api::RunSpec spec = api::parse_run(run_request(), Limits{});
+  const efeplan::MonteCarloResult res = simulate(spec);
+  for (std::size_t a = 0; a < res.trials.size(); ++a) {
+    std::vector<efeplan::Trial> back;
+    for (const efeplan::Trial& t : res.trials[a]) {
+      const std::string text = api::dump(api::trial_to_json(t));
+      back.push_back(api::trial_from_json(json::parse(text)));
+      // Every field the JSON holds comes back as it was.
+      EXPECT_EQ(api::dump(api::trial_to_json(back.back())), text);
+      EXPECT_EQ(back.back().plan_errors, t.plan_errors);
+    }
+    const std::string& name = spec.agents[a].name;
+    EXPECT_EQ(api::dump(api::summary_to_json(efeplan::summarize(spec.scenario, name, back))),
+              api::dump(api::summary_to_json(res.summaries[a])));
+  }
+  // A step without a usable plan and a failed trial survive the trip.
+  efeplan::Trial t = res.trials[0][0];
+  t.plan_errors[1] = "the belief sits on a station";
+  t.status = efeplan::Status::Error(efeplan::Code::kSingularSensor, "at the station");
+  const efeplan::Trial u = api::trial_from_json(json::parse(api::dump(api::trial_to_json(t))));
+  EXPECT_EQ(u.plan_errors, t.plan_errors);
+  EXPECT_EQ(u.status.code, efeplan::Code::kSingularSensor);
+  EXPECT_EQ(u.status.message, "at the station");
+}
+
 TEST(Runs, SameConfigAndSeedGiveTheSameNumbers) {
   const api::RunSpec a = api::parse_run(run_request(), Limits{});
   const api::RunSpec b = api::run_from_config(a.config, Limits{});
