@@ -39,7 +39,7 @@ fi
 pids=()
 pg_up=0
 cleanup() {
-  for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; wait "$p" 2>/dev/null || true; done
   if [ "$pg_up" = 1 ]; then
     "${as_user[@]}" "$pg_bin/pg_ctl" -D "$tmp/data" -m immediate -w -t 30 stop >/dev/null 2>&1 || true
   fi
@@ -135,26 +135,38 @@ for n in 1 2 3; do
     "$(echo "1000 * $store / $rec" | bc -l)" "$(echo "1000 * $sim / $rec" | bc -l)"
 done
 
-# Take-over: two servers, one killed while it holds a trial.
+# Take-over: two servers, one killed while it holds a trial (tried again,
+# with a new victim, when the kill fell between two of its trials).
 psql_q postgres "CREATE DATABASE takeover" >/dev/null
 uri="postgresql://efeplan@127.0.0.1:$port/takeover"
-start_server victim "$uri" --lease-ms "$lease_ms"; victim_pid="$server_pid"; victim_port="$server_port"
 start_server survivor "$uri" --lease-ms "$lease_ms"; survivor_port="$server_port"
-id="$(submit "$victim_port" "$(request "$reps" 2)")"
-for _ in $(seq 3000); do
+for attempt in 1 2 3 4 5; do
+  start_server "victim$attempt" "$uri" --lease-ms "$lease_ms"
+  victim_pid="$server_pid"; victim_port="$server_port"
+  id="$(submit "$victim_port" "$(request "$reps" $((attempt + 1)))")"
+  for _ in $(seq 3000); do
+    [ "$(metric "$victim_port" efeplan_cluster_trials_recorded)" -ge 2 ] &&
+      [ "$(metric "$victim_port" efeplan_cluster_trials_in_flight)" -ge 1 ] && break
+    sleep 0.02
+  done
+  kill -KILL "$victim_pid"
+  t_kill="$(now)"
+  wait "$victim_pid" 2>/dev/null || true
   held="$(psql_q takeover "SELECT count(*) FROM claims WHERE owner LIKE '%:$victim_pid:%'")"
-  [ "$held" -ge 1 ] && [ "$(metric "$victim_port" efeplan_cluster_trials_recorded)" -ge 2 ] && break
-  sleep 0.05
+  if [ "$held" -ge 1 ]; then
+    for _ in $(seq 6000); do
+      [ "$(psql_q takeover "SELECT count(*) FROM claims WHERE owner LIKE '%:$victim_pid:%'")" = 0 ] && break
+      sleep 0.02
+    done
+    t_taken="$(now)"
+    wait_done "$survivor_port" "$id"
+    t_done="$(now)"
+    printf 'take-over: the killed server held %d claim(s); all were taken %.2f s after kill -9 (lease %d ms, renewed every %d ms); the run was done %.2f s after it\n' \
+      "$held" "$(echo "$t_taken - $t_kill" | bc -l)" "$lease_ms" "$((lease_ms / 4))" "$(echo "$t_done - $t_kill" | bc -l)"
+    exit 0
+  fi
+  echo "take-over: attempt $attempt: the kill fell between two trials; again"
+  wait_done "$survivor_port" "$id"
 done
-t_kill="$(now)"
-kill -KILL "$victim_pid"
-for _ in $(seq 6000); do
-  held="$(psql_q takeover "SELECT count(*) FROM claims WHERE owner LIKE '%:$victim_pid:%'")"
-  [ "$held" = 0 ] && break
-  sleep 0.02
-done
-t_taken="$(now)"
-wait_done "$survivor_port" "$id"
-t_done="$(now)"
-printf 'take-over: the killed server'"'"'s claims were all taken %.2f s after kill -9 (lease %d ms); the run was done %.2f s after it\n' \
-  "$(echo "$t_taken - $t_kill" | bc -l)" "$lease_ms" "$(echo "$t_done - $t_kill" | bc -l)"
+echo "take-over: no kill hit a held trial in 5 attempts" >&2
+exit 1

@@ -126,6 +126,14 @@ void ClusterWorkers::worker_loop() {
   bool reported = false;  // one log line per outage, not one per poll
   while (!stopping_.load()) {
     std::optional<Claim> claim;
+    // Until the claim is a flight (run_claim), the heartbeat must not take
+    // it for an orphan.
+    ++claiming_;
+    bool window_open = true;
+    const std::function<void()> close_window = [&] {
+      if (window_open) --claiming_;
+      window_open = false;
+    };
     try {
       const auto t0 = std::chrono::steady_clock::now();
       claim = leases_.claim(options_.owner, options_.lease_ms);
@@ -133,25 +141,29 @@ void ClusterWorkers::worker_loop() {
       if (reported) log_line("cluster: the database answers again");
       reported = false;
     } catch (const StoreError& e) {
+      close_window();
       if (!reported) log_line(std::string("cluster: cannot claim trials: ") + e.what());
       reported = true;
       idle_wait(std::max(options_.poll_ms, 250));
       continue;
     }
     if (!claim) {
+      close_window();
       idle_wait(options_.poll_ms);
       continue;
     }
     try {
-      run_claim(*claim);
+      run_claim(*claim, close_window);
     } catch (const std::exception& e) {
-      // The claim's lease runs out and the trial is taken again.
+      // The claim is given back by the heartbeat (an orphan), or its lease
+      // runs out, and the trial is taken again.
       log_line("cluster: run " + claim->run_id + ": " + e.what());
     }
+    close_window();
   }
 }
 
-void ClusterWorkers::run_claim(const Claim& claim) {
+void ClusterWorkers::run_claim(const Claim& claim, const std::function<void()>& registered) {
   std::shared_ptr<const api::RunSpec> spec;
   try {
     spec = spec_for(claim.run_id, claim.config);
@@ -178,6 +190,17 @@ void ClusterWorkers::run_claim(const Claim& claim) {
     std::lock_guard lock(mutex_);
     flights_.push_back(flight);
   }
+  registered();
+  // The flight lasts until the trial is recorded or given back, so the
+  // heartbeat never takes its claim for an orphan.
+  struct Landing {
+    ClusterWorkers& w;
+    const std::shared_ptr<Flight>& f;
+    ~Landing() {
+      std::lock_guard lock(w.mutex_);
+      w.flights_.erase(std::remove(w.flights_.begin(), w.flights_.end(), f), w.flights_.end());
+    }
+  } landing{*this, flight};
   Trial trial;
   const auto sim0 = std::chrono::steady_clock::now();
   try {
@@ -188,10 +211,6 @@ void ClusterWorkers::run_claim(const Claim& claim) {
     trial.status = Status::Error(Code::kInvalidArgument, std::string("trial failed: ") + e.what());
   }
   simulate_ns_ += ns_since(sim0);
-  {
-    std::lock_guard lock(mutex_);
-    flights_.erase(std::remove(flights_.begin(), flights_.end(), flight), flights_.end());
-  }
   if (trial.status.code == Code::kCancelled) {
     // Stopping, or the run was cancelled: give the claim back (a no-op when
     // it is gone), so a server that goes on takes it without waiting.
@@ -230,11 +249,34 @@ void ClusterWorkers::heartbeat_loop() {
     } catch (const StoreError&) {
       continue;  // the database is away; records will tell what was lost
     }
+    // No worker between a claim and its flight now: every claim the
+    // renewal saw is a flight already, or was never this server's work.
+    const bool settled = claiming_.load() == 0;
     const std::set<std::string> still(held.begin(), held.end());
-    std::lock_guard lock(mutex_);
-    for (auto& f : flights_) {
-      // A claim taken after the renewal began may not be in its answer yet.
-      if (f->since < asked && still.count(f->key) == 0) f->cancel = true;
+    std::set<std::string> flying;
+    {
+      std::lock_guard lock(mutex_);
+      for (auto& f : flights_) {
+        flying.insert(f->key);
+        // A claim taken after the renewal began may not be in its answer yet.
+        if (f->since < asked && still.count(f->key) == 0) f->cancel = true;
+      }
+    }
+    if (!settled) continue;
+    // Claims in this server's name that no worker works on (a record that
+    // PostgreSQL lost in a crash brings its claim back; a worker that failed
+    // between claim and record leaves one) are given back, else they would
+    // be renewed for ever and never taken over.
+    for (const std::string& key : held) {
+      if (flying.count(key) != 0) continue;
+      const auto a = key.find('/');
+      const auto b = key.rfind('/');
+      if (a == std::string::npos || b == a) continue;
+      try {
+        leases_.release(options_.owner, key.substr(0, a), std::stoi(key.substr(a + 1, b - a - 1)),
+                        std::stoi(key.substr(b + 1)));
+      } catch (const std::exception&) {  // the next heartbeat tries again
+      }
     }
   }
 }

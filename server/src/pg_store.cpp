@@ -304,7 +304,7 @@ void PgStore::give_back(std::unique_ptr<Connection> c) const {
 }
 
 template <typename Body>
-auto PgStore::transact(Body&& body) const {
+auto PgStore::transact(Body&& body, Commit commit) const {
   using Result = std::invoke_result_t<Body&, PgConnection&>;
   const auto deadline =
       std::chrono::steady_clock::now() + std::chrono::milliseconds(options_.retry_ms);
@@ -314,6 +314,7 @@ auto PgStore::transact(Body&& body) const {
     try {
       c = acquire();
       run(*c, "BEGIN");
+      if (commit == Commit::kRelaxed) run(*c, "SET LOCAL synchronous_commit TO OFF");
       if constexpr (std::is_void_v<Result>) {
         body(*c);
         run(*c, "COMMIT");
@@ -718,7 +719,7 @@ std::optional<Claim> PgStore::claim(const std::string& owner, int lease_ms) {
     out.total = f.i32(0, 2);
     out.finalize = true;
     return out;
-  });
+  }, Commit::kRelaxed);
 }
 
 std::vector<std::string> PgStore::renew(const std::string& owner, int lease_ms) {
@@ -733,7 +734,7 @@ std::vector<std::string> PgStore::renew(const std::string& owner, int lease_ms) 
       out.push_back(r.str(i, 0) + "/" + r.str(i, 1) + "/" + r.str(i, 2));
     }
     return out;
-  });
+  }, Commit::kRelaxed);
 }
 
 Recorded PgStore::record_claimed(const std::string& owner, const std::string& run_id,
@@ -760,7 +761,7 @@ Recorded PgStore::record_claimed(const std::string& owner, const std::string& ru
     rec.completed = p.i32(0, 0);
     rec.total = p.i32(0, 1);
     return rec;
-  });
+  }, Commit::kRelaxed);
   if (out.stored) disk_full_ = false;
   return out;
 }
@@ -771,7 +772,7 @@ void PgStore::release(const std::string& owner, const std::string& run_id, int a
         "UPDATE claims SET owner = NULL, lease_until = NULL WHERE run_seq = "
         "(SELECT seq FROM runs WHERE id = $1) AND agent = $2 AND rep = $3 AND owner = $4",
         {text(run_id), num(agent), num(rep), text(owner)});
-  });
+  }, Commit::kRelaxed);
 }
 
 }  // namespace efeplan::server

@@ -130,11 +130,19 @@ class PgCluster {
     running_ = start();
     return running_;
   }
-  bool stop() {
+  // immediate = true: as a crash (SIGQUIT to every process, no checkpoint;
+  // recovery from the WAL at the next start).
+  bool stop(bool immediate = false) {
     if (!running_) return true;
-    running_ = !sh(as_user_ + q(bin_ / "pg_ctl") + " -D " + q(data()) +
-                   " -m fast -w -t 30 stop >/dev/null 2>&1");
+    running_ = !sh(as_user_ + q(bin_ / "pg_ctl") + " -D " + q(data()) + " -m " +
+                   (immediate ? "immediate" : "fast") + " -w -t 30 stop >/dev/null 2>&1");
     return !running_;
+  }
+  // A crash of PostgreSQL and its recovery.
+  bool crash_and_restart() {
+    if (!stop(true)) return false;
+    running_ = start();
+    return running_;
   }
   bool start_again() {
     if (!running_) running_ = start();

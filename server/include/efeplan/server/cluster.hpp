@@ -70,7 +70,8 @@ class ClusterWorkers {
   };
   void worker_loop();
   void heartbeat_loop();
-  void run_claim(const Claim& claim);
+  // `registered` is called once the claim is a flight the heartbeat sees.
+  void run_claim(const Claim& claim, const std::function<void()>& registered);
   std::shared_ptr<const api::RunSpec> spec_for(const std::string& run_id,
                                                const std::string& config);
   // Waits up to `ms` or until woken or stopping.
@@ -82,6 +83,7 @@ class ClusterWorkers {
   Finalize finalize_;
   std::atomic<bool> stopping_{false};
   std::atomic<long long> recorded_{0};
+  std::atomic<int> claiming_{0};  // workers between a claim and its flight
   std::atomic<long long> store_ns_{0};
   std::atomic<long long> simulate_ns_{0};
   mutable std::mutex mutex_;

@@ -22,6 +22,16 @@
 //   record whose claim is gone reads as not stored; the trial is there).
 // - Lock order: claims before runs in every transaction that touches both,
 //   so recording, claiming and cancelling do not deadlock.
+// - Claiming, renewing, giving back and recording a claimed trial commit
+//   without waiting for the WAL flush (synchronous_commit off for those
+//   transactions; the database's other commits are as it is configured).
+//   A crash of PostgreSQL can lose the last of them, never corrupt or split
+//   one: a lost claim is claimed again, a lost record takes its claim's
+//   removal with it, so the trial's claim comes back when its lease passes
+//   and the trial is run again from its seed; and a run's summary commits
+//   durably, which flushes every record before it. This is the trade the
+//   SQLite store makes with synchronous = NORMAL: it saves a disk flush per
+//   claim and per trial.
 #pragma once
 
 #include <atomic>
@@ -102,9 +112,13 @@ class PgStore final : public Store, public TrialLeases {
   using Connection = detail::PgConnection;
   std::unique_ptr<Connection> acquire() const;
   void give_back(std::unique_ptr<Connection> c) const;
+  // kDurable: COMMIT waits for the WAL to be flushed (synchronous_commit as
+  // the server has it). kRelaxed: it does not (SET LOCAL synchronous_commit
+  // TO OFF), for the queue's own transactions (see below).
+  enum class Commit { kDurable, kRelaxed };
   // Runs body(connection) inside BEGIN ... COMMIT with the retry rules above.
   template <typename Body>
-  auto transact(Body&& body) const;
+  auto transact(Body&& body, Commit commit = Commit::kDurable) const;
   void migrate();
 
   std::string conninfo_;
