@@ -80,8 +80,8 @@ int serve(const Config& config, const sigset_t& signals) {
     runs = std::make_unique<RunService>(*store, *queue, run_options);
     if (runs->clustered()) {
       runs->start_cluster();
-      note("store " + store->describe() + ": claiming trials with a " +
-           std::to_string(config.lease_ms) + " ms lease, " +
+      note("store " + store->describe() + ": claiming trials as " + runs->cluster_owner() +
+           " with a " + std::to_string(config.lease_ms) + " ms lease, " +
            std::to_string(run_options.cluster_workers) + " at a time");
     }
     if (const int n = runs->resume_queued(); n > 0) {

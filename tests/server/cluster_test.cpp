@@ -189,38 +189,53 @@ TEST_F(Cluster, TheSameSummaryOnSqliteAndOnOneTwoOrThreeServers) {
   EXPECT_EQ(without_timing(entry), without_timing(api::trial_to_json(direct)));
 }
 
+// The name a server claims trials under (its start-up line).
+std::string owner_of(const ServerProcess& s) {
+  const std::string err = s.stderr_text();
+  const std::string key = "claiming trials as ";
+  const auto at = err.rfind(key);
+  if (at == std::string::npos) return "";
+  const auto end = err.find(' ', at + key.size());
+  return err.substr(at + key.size(), end - at - key.size());
+}
+
 TEST_F(Cluster, AServerKilledMidRunHasItsTrialsTakenOver) {
   const json request = run_request(20, 30);
   ServerProcess& a = add_server();
   add_server();
   add_server();
   const std::string id = submit(a, request);
-  // Mid-run, with a trial of A's in flight.
-  ASSERT_TRUE(eventually(
-      [&] {
-        const json r = get_or_null(a, "/v1/runs/" + id);
-        return r.is_object() && r["progress"]["completed"].get<int>() >= 4 &&
-               gauge(a, "efeplan_cluster_trials_in_flight") >= 1;
-      },
-      120s));
-  const double a_stored = gauge(a, "efeplan_cluster_trials_recorded");
+  // Killed while the database says it holds a claim (tried again with a
+  // restarted server when the kill falls between two of its trials).
+  int held = 0;
+  std::string owner;
+  for (int attempt = 0; attempt < 5 && held == 0; ++attempt) {
+    owner = owner_of(a);
+    ASSERT_FALSE(owner.empty()) << a.stderr_text();
+    const std::string count = "SELECT COUNT(*) FROM claims WHERE owner = '" + owner + "'";
+    ASSERT_TRUE(eventually([&] { return pg_->exec("cluster", count) != "0"; }, 60s))
+        << "server A never held a claim";
+    a.kill9();
+    held = std::stoi(pg_->exec("cluster", count));
+    if (held == 0) a.start();
+  }
+  ASSERT_GE(held, 1) << "no kill hit a held trial";
   const auto killed = std::chrono::steady_clock::now();
-  a.kill9();
   const json run = wait_finished(*servers_[1], id);
   const double took =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count();
   ASSERT_EQ(run["status"], "done") << run.dump();
+  // Its claim was taken over only once its lease (1 s, renewed every 250 ms:
+  // 0.75 s or more after the kill, unless a renewal was late) had passed.
+  EXPECT_GT(took, 0.5);
   EXPECT_EQ(run["progress"]["completed"], 40);
   const json traj = get_or_null(*servers_[2], "/v1/runs/" + id + "/trajectories?limit=1");
   EXPECT_EQ(traj["total"], 40);
-  double others = 0;
-  for (std::size_t i = 1; i < servers_.size(); ++i) {
-    others += gauge(*servers_[i], "efeplan_cluster_trials_recorded");
-  }
-  EXPECT_EQ(a_stored + others, 40);  // none lost, none twice
-  std::printf("[cluster] killed a server holding a trial; the run finished %.2f s later "
-              "(lease 1 s); it had stored %.0f trials\n",
-              took, a_stored);
+  EXPECT_EQ(pg_->exec("cluster", "SELECT COUNT(*) FROM claims WHERE owner = '" + owner + "'"),
+            "0");
+  std::printf("[cluster] killed a server holding %d claim(s); the run finished %.2f s later "
+              "(lease 1 s)\n",
+              held, took);
   std::fflush(stdout);
   EXPECT_EQ(without_timing(run["summary"]), without_timing(direct_summary(request)));
 }
@@ -256,6 +271,33 @@ TEST_F(Cluster, ARestartOfPostgresqlMidRunLosesNothing) {
   }
   const json again = wait_finished(*servers_[1], submit(*servers_[1], run_request(2, 5)));
   EXPECT_EQ(again["status"], "done");
+}
+
+TEST_F(Cluster, ACrashOfPostgresqlMidRunLosesNothing) {
+  // pg_ctl stop -m immediate: no checkpoint, and the claims and records
+  // committed without waiting for the WAL flush may be lost; a lost record
+  // brings its claim back, which its server gives back (or its lease
+  // passes) and the trial is run again.
+  const json request = run_request(20, 30, 9);
+  ServerProcess& a = add_server();
+  add_server();
+  const std::string id = submit(a, request);
+  int completed_before = 0;
+  ASSERT_TRUE(eventually(
+      [&] {
+        const json r = get_or_null(a, "/v1/runs/" + id);
+        if (r.is_object()) completed_before = r["progress"]["completed"].get<int>();
+        return completed_before >= 4;
+      },
+      120s));
+  ASSERT_TRUE(pg_->crash_and_restart()) << "PostgreSQL did not recover";
+  EXPECT_LT(completed_before, 40) << "the run was over before the crash";
+  const json run = wait_finished(a, id);
+  ASSERT_EQ(run["status"], "done") << run.dump();
+  EXPECT_EQ(run["progress"]["completed"], 40);
+  EXPECT_EQ(get_or_null(*servers_[1], "/v1/runs/" + id + "/trajectories?limit=1")["total"], 40);
+  EXPECT_EQ(without_timing(run["summary"]), without_timing(direct_summary(request)));
+  EXPECT_EQ(pg_->exec("cluster", "SELECT COUNT(*) FROM claims"), "0");
 }
 
 // Cancel on one server: every server stops; the finished trials and their

@@ -64,6 +64,8 @@ class RunService {
   // The trial workers' figures (nullopt unless clustered and started).
   [[nodiscard]] std::optional<ClusterWorkers::Stats> cluster_stats() const;
   [[nodiscard]] int cluster_in_flight() const { return cluster_ ? cluster_->in_flight() : 0; }
+  // This server's name in the claims table ("" unless clustered and started).
+  [[nodiscard]] std::string cluster_owner() const { return cluster_ ? cluster_->owner() : ""; }
 
   // POST /v1/runs: {"id", "status": "queued", "config_hash"}. Throws ApiError
   // (422 for a bad request, 503 SaturatedError when the queue is full); on any
