@@ -1,5 +1,6 @@
 // Flag and environment parsing (see config.hpp).
 #include "efeplan/server/config.hpp"
+#include "efeplan/server/store.hpp"
 
 #include <algorithm>
 #include <charconv>
@@ -41,7 +42,8 @@ const std::vector<Option>& options() {
        "port (default 8080; 0 picks a free one and prints it)",
        [](Config& c, const std::string&, long long v) { c.port = static_cast<int>(v); }},
       {"db", "EFEPLAN_DB", Kind::kString, 0, 0,
-       "SQLite file for runs (default ./data/efeplan.db; its folder is created)",
+       "SQLite file for runs (default ./data/efeplan.db; its folder is created), or a "
+       "postgresql://user@host:port/db URI: a database several servers share",
        [](Config& c, const std::string& v, long long) { c.db = v; }},
       {"web-root", "EFEPLAN_WEB_ROOT", Kind::kString, 0, 0,
        "folder of the dashboard's files (default: share/efeplan/web of the install, else "
@@ -101,6 +103,11 @@ const std::vector<Option>& options() {
        [](Config& c, const std::string&, long long v) {
          c.request_timeout_ms = static_cast<int>(v);
        }},
+      {"lease-ms", "EFEPLAN_LEASE_MS", Kind::kInt, 200, 3600000,
+       "with --db postgresql://...: how long a claimed trial stays this server's without "
+       "renewal (renewed every quarter of it); a dead server's trials are taken over after it "
+       "(default 10000)",
+       [](Config& c, const std::string&, long long v) { c.lease_ms = static_cast<int>(v); }},
       {"workers", "EFEPLAN_WORKERS", Kind::kInt, 1, 64, "runs executed at once (default 1)",
        [](Config& c, const std::string&, long long v) { c.workers = static_cast<int>(v); }},
       {"run-threads", "EFEPLAN_RUN_THREADS", Kind::kInt, 1, 64,
@@ -142,6 +149,12 @@ const std::vector<Option>& options() {
        "beyond, POST /v1/runs answers 422; 0: none (default 50000000)",
        [](Config& c, const std::string&, long long v) {
          c.max_run_values = static_cast<unsigned long long>(v);
+       }},
+      {"max-sweep-points", "EFEPLAN_MAX_SWEEP_POINTS", Kind::kInt, 1, 100000,
+       "runs one sweep may make (the product of its grid's value lists); beyond, POST "
+       "/v1/sweeps answers 422 (default 256)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_sweep_points = static_cast<int>(v);
        }},
       {"max-queued-cost", "EFEPLAN_MAX_QUEUED_COST", Kind::kSize, 0, 1LL << 62,
        "summed cost (as --max-run-cost) of the runs queued or executing; a run past it is "
@@ -289,7 +302,9 @@ std::string describe(const Config& c) {
   std::ostringstream out;
   out << "  host            " << c.host << "\n"
       << "  port            " << c.port << (c.port == 0 ? " (any free port)" : "") << "\n"
-      << "  db              " << c.db << "\n"
+      << "  db              " << redact_db(c.db) << "\n"
+      << "  lease-ms        " << c.lease_ms << (is_postgres_uri(c.db) ? "" : " (PostgreSQL only)")
+      << "\n"
       << "  web-root        " << c.web_root << "\n"
       << "  api-key         " << (c.api_key.empty() ? "not set (no authentication)" : "set") << "\n"
       << "  threads         " << c.threads << "\n"
@@ -314,6 +329,7 @@ std::string describe(const Config& c) {
       << "  max-body        " << c.max_body << "\n"
       << "  max-run-cost    " << c.max_run_cost << "\n"
       << "  max-run-values  " << c.max_run_values << "\n"
+      << "  max-sweep-points " << c.max_sweep_points << "\n"
       << "  max-queued-cost " << c.max_queued_cost << "\n"
       << "  keep-alive-max  " << c.keep_alive_max << "\n"
       << "  shutdown-timeout-ms " << c.shutdown_timeout_ms << "\n"

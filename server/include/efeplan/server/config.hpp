@@ -26,6 +26,7 @@ struct Config {
   std::string allowed_origins;  // comma-separated Origins allowed (besides the server's own)
   int header_timeout_ms = 10000;   // a request's head, from its first byte
   int request_timeout_ms = 30000;  // its body, and writing its response
+  int lease_ms = 10000;         // PostgreSQL: how long a claimed trial stays a server's
   int workers = 1;              // run workers: runs executing at once
   int run_threads = 1;          // threads per run (trials of one run in parallel)
   std::size_t queue_size = 16;  // runs that may wait
@@ -40,6 +41,7 @@ struct Config {
   // executing together; 0: no limit.
   unsigned long long max_run_cost = 2'000'000'000ULL;
   unsigned long long max_run_values = 50'000'000ULL;
+  int max_sweep_points = 256;   // runs one sweep may make
   unsigned long long max_queued_cost = 8'000'000'000ULL;
   int keep_alive_max = 100;        // requests per connection
   int shutdown_timeout_ms = 5000;  // bound for in-flight work on SIGINT/SIGTERM
