@@ -8,6 +8,8 @@ add_library(efeplan_planner
   src/efe.cpp
   src/optimizer.cpp
   src/planner.cpp
+  src/keep_out.cpp
+  src/keep_out_plan.cpp
   src/simulation.cpp
   src/landscape.cpp
   src/presets.cpp

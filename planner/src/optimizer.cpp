@@ -58,6 +58,7 @@ const char* solver_status_name(SolverStatus s) {
     case SolverStatus::kOutOfMemory: return "out_of_memory";
     case SolverStatus::kFailure: return "failure";
     case SolverStatus::kStalled: return "stalled";
+    case SolverStatus::kInfeasible: return "infeasible";
   }
   return "unknown";
 }
@@ -87,6 +88,9 @@ const char* solver_status_meaning(SolverStatus s) {
     case SolverStatus::kStalled:
       return "every local solver stopped (its tolerances, a failed line search) before the "
              "first-order conditions held; the best point found is returned";
+    case SolverStatus::kInfeasible:
+      return "no plan satisfying the keep-out constraints was found; the least-violating plan "
+             "(the smallest sum of squared violations, in standard deviations) is returned";
   }
   return "unknown";
 }
@@ -100,6 +104,7 @@ bool solver_status_usable(SolverStatus s) {
     case SolverStatus::kObjectiveFailed:
     case SolverStatus::kFailure:
     case SolverStatus::kStalled:
+    case SolverStatus::kInfeasible:
       return true;
     default:
       return false;
@@ -801,7 +806,7 @@ MinimizeResult minimize(ObjectiveFunction& f, const std::vector<std::vector<doub
       if (p.have && p.f <= best.f) best = std::move(p);
     }
     // Second order: escape from saddles of the best point.
-    while (best.have && best.end == End::kFirstOrder && !ev.stopped()) {
+    while (options.second_order && best.have && best.end == End::kFirstOrder && !ev.stopped()) {
       double theta = 0, scale = 0;
       VecX d;
       if (!negative_curvature(ev, best, theta, d, scale)) break;

@@ -56,6 +56,9 @@ class EfeObjective final : public ObjectiveFunction {
 Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
             const Objective& objective, const PlanOptions& options, PlanResult& out,
             const std::atomic<bool>* cancel) {
+  if (!options.keep_out.empty()) {
+    return plan_keep_out(model, belief, goal, objective, options, out, cancel);
+  }
   const auto t0 = std::chrono::steady_clock::now();
   EfeEvaluator ev(model, belief, goal, objective, options.horizon);
   if (!ev.status().ok()) return ev.status();

@@ -15,6 +15,7 @@ set(EFEPLAN_PLANNER_TESTS
   simulation
   landscape
   strategy
+  keep_out
 )
 foreach(name IN LISTS EFEPLAN_PLANNER_TESTS)
   set(target efeplan-test-planner-${name})

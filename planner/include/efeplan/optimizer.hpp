@@ -56,6 +56,9 @@ struct SolverOptions {
   double gradient_tolerance = 1e-6;
   int starts = 6;        // kAuto: pseudo-random starts beyond x0 and the origin
   int max_escapes = 4;   // kAuto: negative-curvature escapes from the best point
+  // kAuto: the second-order check of the best point (false skips it, and the
+  // report says `not_checked`; the keep-out solver's inner solves use this).
+  bool second_order = true;
   [[nodiscard]] Status validate() const;
 };
 
@@ -71,12 +74,14 @@ enum class SolverStatus {
   kFailure,          // an unexpected error inside NLopt: the best point seen is returned
   kStalled,          // the solvers stopped (their tolerances, a failed line search)
                      // before the first-order conditions held: best point returned
+  kInfeasible,       // (keep-out constraints) no plan satisfying the constraints was
+                     // found: the least-violating plan is returned
 };
 const char* solver_status_name(SolverStatus s);  // "converged", ...
 // Statuses whose best point is returned as a plan (when some evaluation gave
 // a finite value): all but cancelled, invalid argument and out of memory.
 bool solver_status_usable(SolverStatus s);
-inline constexpr int kNumSolverStatuses = 10;
+inline constexpr int kNumSolverStatuses = 11;
 // A one-line meaning of each status, for the API's documentation.
 const char* solver_status_meaning(SolverStatus s);
 

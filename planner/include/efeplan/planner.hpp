@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "efeplan/efe.hpp"
+#include "efeplan/keep_out.hpp"
 #include "efeplan/optimizer.hpp"
 
 namespace efeplan {
@@ -25,6 +26,9 @@ struct PlanOptions {
   SolverOptions solver;
   // Starting controls (horizon x D_u); zeros when absent.
   std::optional<Eigen::MatrixXd> initial_controls;
+  // Chance constraints on the predicted positions (keep_out.hpp); none when
+  // it has no disk.
+  KeepOut keep_out;
 };
 
 struct PlanResult {
@@ -43,13 +47,27 @@ struct PlanResult {
   double min_curvature = 0;
   int starts = 0, local_solves = 0, escapes = 0;
   Algorithm algorithm = Algorithm::kLBFGS;  // the local algorithm that found the plan
+  // With keep-out constraints: the probabilities of the plan (per step, the
+  // largest over the disks), whether they hold, and the largest multiplier.
+  bool constrained = false;
+  KeepOutReport keep_out;
+  int outer_iterations = 0;   // augmented-Lagrangian updates
+  double max_multiplier = 0;  // the largest Lagrange multiplier estimate
   [[nodiscard]] bool converged() const { return solver_status == SolverStatus::kConverged; }
 };
 
 // Status is not ok for invalid inputs or when no usable plan was found.
+// With options.keep_out disks the plan is solved under the chance
+// constraints (plan_keep_out); `infeasible` is then a usable status.
 Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
             const Objective& objective, const PlanOptions& options, PlanResult& out,
             const std::atomic<bool>* cancel = nullptr);
+
+// The constrained planner (keep_out_plan.cpp): an augmented Lagrangian
+// around the strategy of minimize(). plan() calls it when there are disks.
+Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goal,
+                     const Objective& objective, const PlanOptions& options, PlanResult& out,
+                     const std::atomic<bool>* cancel = nullptr);
 
 // The receding-horizon warm start: drop the first row, repeat the last one.
 Eigen::MatrixXd shift_plan(const Eigen::MatrixXd& controls);
