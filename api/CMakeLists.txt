@@ -18,6 +18,7 @@ add_library(efeplan_api
   src/body.cpp
   src/field.cpp
   src/wire.cpp
+  src/constraints.cpp
   src/endpoints.cpp
   src/runs.cpp
   src/openapi.cpp

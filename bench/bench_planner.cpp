@@ -129,6 +129,74 @@ void BM_PlanStep(benchmark::State& state) {
 }
 BENCHMARK(BM_PlanStep)->ArgsProduct({{0, 1, 2, 3}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond);
 
+// One planning step of the paper's set-up with a keep-out disk of radius 0.3
+// at the station, P <= 0.05. args: agent (0 EFE1, 1 EFER, 2 EFE2), belief
+// (0: the first step, S_0 = 0.5 I, where every plan violates the constraint
+// at its first steps and the least-violating plan is the answer; 1:
+// mid-course, the belief after 9 steps of an unconstrained EFE1 robot, at
+// (-0.02, 1.03) and coming back towards the station at speed 1; its
+// predicted position sd grows from 0.03 to 0.25 over the horizon), solver (0: the preset's single LD_LBFGS run
+// inside the augmented Lagrangian, 1: the default strategy).
+void BM_PlanStepKeepOut(benchmark::State& state) {
+  static const char* kKeepOutAgents[] = {"EFE1", "EFER", "EFE2"};
+  const std::string name = kKeepOutAgents[state.range(0)];
+  Scenario sc = presets::kouw2024();
+  const bool strategy_auto = state.range(2) == 1;
+  if (strategy_auto) sc.plan.solver.strategy = Strategy::kAuto;
+  const Agent agent = presets::kouw2024_agent(name);
+  Gaussian belief = sc.initial_belief;
+  if (state.range(1) == 1) {
+    Scenario s9 = presets::kouw2024();
+    s9.steps = 9;
+    Trial tr;
+    simulate_trial(s9, presets::kouw2024_agent("EFE1"), 7, tr);
+    belief = tr.estimates.back();
+  }
+  PlanOptions options = sc.plan;
+  options.keep_out.disks = {Disk{Vec2(0, 0), 0.3}};
+  options.keep_out.max_probability = 0.05;
+  double evals = 0, largest = 0, outer = 0;
+  long n = 0;
+  std::string status;
+  for (auto _ : state) {
+    PlanResult r;
+    const Status st = plan(sc.model, belief, sc.goal, agent.objective, options, r);
+    if (!st.ok()) {
+      state.SkipWithError(st.message.c_str());
+      return;
+    }
+    evals += r.evaluations;
+    outer += r.outer_iterations;
+    largest = r.keep_out.largest_bound;
+    status = solver_status_name(r.solver_status);
+    ++n;
+  }
+  state.counters["evaluations"] = evals / static_cast<double>(n);
+  state.counters["outer"] = outer / static_cast<double>(n);
+  state.counters["largest_bound"] = largest;
+  state.SetLabel(name + (state.range(1) == 1 ? " mid-course " : " first step ") +
+                 (strategy_auto ? "auto " : "single ") + status);
+}
+BENCHMARK(BM_PlanStepKeepOut)->ArgsProduct({{0, 1, 2}, {0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond);
+
+// The exact disk probability by quadrature (reported per step with the
+// plan) and the bound with its gradient (every constraint evaluation).
+void BM_DiskProbability(benchmark::State& state) {
+  const Disk d{Vec2(0, 0), 0.3};
+  Mat2 S;
+  S << 0.02, 0.005, 0.005, 0.03;
+  const Vec2 m(0.4, -0.35);
+  for (auto _ : state) {
+    if (state.range(0) == 0) {
+      benchmark::DoNotOptimize(disk_probability(m, S, d));
+    } else {
+      benchmark::DoNotOptimize(disk_bound(m, S, d));
+    }
+  }
+  state.SetLabel(state.range(0) == 0 ? "exact (quadrature)" : "bound + gradient");
+}
+BENCHMARK(BM_DiskProbability)->Arg(0)->Arg(1);
+
 // The paper's experiment: repetitions x (EFE1, EFE2, EFER) x 30 steps on
 // every core. args: repetitions, and the solver (0: the preset's, 1: the
 // default strategy).

@@ -13,6 +13,7 @@
 #include "efeplan/filter.hpp"
 #include "efeplan/landscape.hpp"
 #include "efeplan/planner.hpp"
+#include "constraints.hpp"
 #include "field.hpp"
 #include "wire.hpp"
 
@@ -217,7 +218,7 @@ json filter(const json& request, const Limits& limits) {
 
 json efe(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "goal", "objective", "controls", "response"},
+  r.allow_only({"model", "belief", "goal", "objective", "controls", "constraints", "response"},
                "an EFE request");
   Problem p = parse_problem(r);
   const ResponseParts parts = parse_response_parts(r);
@@ -248,6 +249,17 @@ json efe(const json& request, const Limits& limits) {
     detail::core_failure(st, "/controls", "the expected free energy is not defined");
   }
   json out = efe_response(bd, unflatten(grad, horizon, du), parts);
+  if (auto fk = r.optional("constraints")) {
+    // The keep-out probabilities of these controls (keep_out.hpp).
+    const KeepOut ko = detail::parse_constraints(*fk, p.model);
+    KeepOutEvaluator kev(p.model.dynamics, p.belief, ko, horizon);
+    if (!kev.status().ok()) detail::core_failure(kev.status(), "/constraints", "invalid constraints");
+    KeepOutReport rep;
+    if (const Status st = keep_out_report(kev, u.data(), rep); !st.ok()) {
+      detail::core_failure(st, "/controls", "the keep-out probabilities are not defined");
+    }
+    detail::add_keep_out(out, rep, ko);
+  }
   if (detail::has_non_finite(out)) {
     detail::reject(codes::kNumericalFailure,
                    "the expected free energy of these controls is beyond the range of a double",
@@ -259,11 +271,14 @@ json efe(const json& request, const Limits& limits) {
 json plan(const json& request, const Limits& limits) {
   const Field r(request, "");
   r.allow_only({"model", "belief", "goal", "objective", "horizon", "control_bounds", "solver",
-                "initial_controls", "response"},
+                "initial_controls", "constraints", "response"},
                "a plan request");
   Problem p = parse_problem(r);
   const ResponseParts parts = parse_response_parts(r);
-  const PlanOptions options = detail::parse_plan_options(r, p.model, limits);
+  PlanOptions options = detail::parse_plan_options(r, p.model, limits);
+  if (auto fk = r.optional("constraints")) {
+    options.keep_out = detail::parse_constraints(*fk, p.model);
+  }
   PlanResult res;
   const Status st = efeplan::plan(p.model, p.belief, p.goal.goal, p.objective, options, res);
   if (!st.ok()) {
@@ -295,7 +310,12 @@ json plan(const json& request, const Limits& limits) {
   solver["escapes"] = res.escapes;
   solver["time_ms"] = res.time_ms;
   solver["message"] = res.solver_message;
+  if (res.constrained) {
+    solver["outer_iterations"] = res.outer_iterations;
+    solver["max_multiplier"] = res.max_multiplier;
+  }
   out["solver"] = std::move(solver);
+  if (res.constrained) detail::add_keep_out(out, res.keep_out, options.keep_out);
   if (detail::has_non_finite(out)) {
     detail::reject(codes::kNumericalFailure,
                    "the plan's expected free energy is beyond the range of a double", "/belief");

@@ -18,6 +18,7 @@
 
 #include "efeplan/api/api.hpp"
 #include "efeplan/presets.hpp"
+#include "constraints.hpp"
 #include "field.hpp"
 #include "wire.hpp"
 
@@ -46,6 +47,7 @@ json scenario_json(const Scenario& s) {
   j["control_bounds"] = s.plan.bounds;
   j["solver"] = s.plan.solver;
   j["warm_start"] = warm_start_name(s.warm_start);
+  if (!s.plan.keep_out.empty()) j["constraints"] = s.plan.keep_out;
   return j;
 }
 
@@ -258,7 +260,8 @@ RunSpec parse_run(const json& request, const Limits& limits) {
   json merged = have_base ? scenario_json(base) : json::object();
   if (auto s = r.optional("scenario")) {
     s->allow_only({"model", "true_model", "initial_state", "initial_belief", "goal",
-                   "goal_position", "steps", "horizon", "control_bounds", "solver", "warm_start"},
+                   "goal_position", "steps", "horizon", "control_bounds", "solver", "warm_start",
+                   "constraints"},
                   "scenario");
     // A new goal without a goal position: the position follows the new goal,
     // not the preset's.
@@ -295,6 +298,9 @@ RunSpec parse_run(const json& request, const Limits& limits) {
   scen.steps = 30;
   if (auto st = sc.optional("steps")) scen.steps = st->limited(1, limits.max_steps, "--max-steps");
   scen.plan = detail::parse_plan_options(sc, scen.model, limits);
+  if (auto c = sc.optional("constraints")) {
+    scen.plan.keep_out = detail::parse_constraints(*c, scen.model);
+  }
   scen.warm_start = WarmStart::kZeros;
   if (auto w = sc.optional("warm_start")) {
     scen.warm_start = w->choice<WarmStart>(
@@ -427,6 +433,7 @@ json summary_to_json(const AgentSummary& s) {
   j["estimation_error_mean"] = s.estimation_error_mean;
   j["estimation_error_se"] = s.estimation_error_se;
   j["lost_fraction"] = s.lost_fraction;
+  if (s.has_keep_out) j["collision_fraction"] = s.collision_fraction;
   j["plan_ms_median"] = s.plan_ms_median;
   j["plan_ms_p90"] = s.plan_ms_p90;
   j["plan_ms_max"] = s.plan_ms_max;

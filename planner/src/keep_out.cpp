@@ -129,7 +129,11 @@ double simpson(const ChordIntegrand& f, double a, double b, double fa, double fm
   const double left = (m - a) / 6.0 * (fa + 4.0 * flm + fm);
   const double right = (b - m) / 6.0 * (fm + 4.0 * frm + fb);
   const double diff = left + right - whole;
-  if (depth <= 0 || std::abs(diff) <= 15.0 * tol) return left + right + diff / 15.0;
+  // Converged, or down to the roundoff of the panel's value.
+  if (depth <= 0 || std::abs(diff) <= 15.0 * tol ||
+      std::abs(diff) <= 1e-10 * std::abs(left + right)) {
+    return left + right + diff / 15.0;
+  }
   return simpson(f, a, m, fa, flm, fm, left, 0.5 * tol, depth - 1) +
          simpson(f, m, b, fm, frm, fb, right, 0.5 * tol, depth - 1);
 }
@@ -147,23 +151,41 @@ double disk_probability(const Vec2& m, const Mat2& S, const Disk& disk, double t
   f.slope = S(0, 1) / S(0, 0);
   f.s_cond = std::sqrt(std::max(S(1, 1) - S(0, 1) * S(0, 1) / S(0, 0),
                                 std::numeric_limits<double>::min()));
-  constexpr int kPanels = 32;
-  const double a = -0.5 * std::numbers::pi, w = std::numbers::pi / kPanels;
-  // A first estimate sets the absolute tolerance relative to the value.
-  std::array<double, 2 * kPanels + 1> fv{};
-  for (int i = 0; i <= 2 * kPanels; ++i) fv[static_cast<size_t>(i)] = f(a + 0.5 * w * i);
-  double estimate = 0;
-  for (int i = 0; i < kPanels; ++i) {
-    const auto k = static_cast<size_t>(2 * i);
-    estimate += w / 6.0 * (fv[k] + 4.0 * fv[k + 1] + fv[k + 2]);
+  // Panels: 8 uniform ones in phi, split further where x1 = m1 + k sd1
+  // (k = 0, +-1, +-3, +-6) crosses the disk, so that a narrow Gaussian is
+  // never missed between the first samples.
+  constexpr int kPanels = 8;
+  const double lo = -0.5 * std::numbers::pi, hi = 0.5 * std::numbers::pi;
+  std::array<double, kPanels + 1 + 7> cuts{};
+  size_t nc = 0;
+  for (int i = 0; i <= kPanels; ++i) cuts[nc++] = lo + (hi - lo) * i / kPanels;
+  const double sd1 = std::sqrt(f.s11);
+  for (double k : {-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0}) {
+    const double sx = (f.m1 + k * sd1 - f.c1) / f.r;
+    if (sx > -1.0 && sx < 1.0) cuts[nc++] = std::asin(sx);
   }
-  const double tol = std::max(tolerance * std::max(estimate, 0.0), 1e-300) / kPanels;
+  std::sort(cuts.begin(), cuts.begin() + static_cast<std::ptrdiff_t>(nc));
+  // A first estimate (Simpson on every panel) sets the absolute tolerance
+  // relative to the value.
+  struct Panel {
+    double a, b, fa, fm, fb, whole;
+  };
+  std::array<Panel, kPanels + 7> panels{};
+  size_t np = 0;
+  double estimate = 0;
+  for (size_t i = 0; i + 1 < nc; ++i) {
+    const double a = cuts[i], b = cuts[i + 1];
+    if (!(b > a)) continue;
+    Panel p{a, b, f(a), f(0.5 * (a + b)), f(b), 0};
+    p.whole = (b - a) / 6.0 * (p.fa + 4.0 * p.fm + p.fb);
+    estimate += p.whole;
+    panels[np++] = p;
+  }
+  const double tol = std::max(tolerance * std::max(estimate, 0.0), 1e-300) / static_cast<double>(np);
   double total = 0;
-  for (int i = 0; i < kPanels; ++i) {
-    const auto k = static_cast<size_t>(2 * i);
-    const double pa = a + w * i, pb = pa + w;
-    const double whole = w / 6.0 * (fv[k] + 4.0 * fv[k + 1] + fv[k + 2]);
-    total += simpson(f, pa, pb, fv[k], fv[k + 1], fv[k + 2], whole, tol, 40);
+  for (size_t i = 0; i < np; ++i) {
+    const Panel& p = panels[i];
+    total += simpson(f, p.a, p.b, p.fa, p.fm, p.fb, p.whole, tol, 18);
   }
   return std::clamp(total, 0.0, 1.0);
 }
@@ -249,29 +271,31 @@ void KeepOutEvaluator::gradient(const double* w, double* grad_u) const {
   }
 }
 
-Status keep_out_report(KeepOutEvaluator& ev, const double* u, KeepOutReport& out) {
+Status keep_out_report(KeepOutEvaluator& ev, const double* u, KeepOutReport& out, bool exact) {
   const int T = ev.horizon(), K = ev.num_disks();
   std::vector<double> g(static_cast<size_t>(ev.num_constraints()));
   if (Status st = ev.evaluate(u, g.data()); !st.ok()) return st;
   out = KeepOutReport{};
   out.bound.assign(static_cast<size_t>(T), 0.0);
-  out.exact.assign(static_cast<size_t>(T), 0.0);
+  if (exact) out.exact.assign(static_cast<size_t>(T), 0.0);
   out.largest_violation = -std::numeric_limits<double>::infinity();
   const double pmax = ev.keep_out().max_probability;
   for (int t = 0; t < T; ++t) {
     for (int k = 0; k < K; ++k) {
       const auto i = static_cast<size_t>(t * K + k);
       const double pb = ev.bound_probability(static_cast<int>(i));
-      const double pe = disk_probability(ev.position_mean(t), ev.position_cov(t),
-                                         ev.keep_out().disks[static_cast<size_t>(k)]);
       out.bound[static_cast<size_t>(t)] = std::max(out.bound[static_cast<size_t>(t)], pb);
-      out.exact[static_cast<size_t>(t)] = std::max(out.exact[static_cast<size_t>(t)], pe);
+      if (exact) {
+        const double pe = disk_probability(ev.position_mean(t), ev.position_cov(t),
+                                           ev.keep_out().disks[static_cast<size_t>(k)]);
+        out.exact[static_cast<size_t>(t)] = std::max(out.exact[static_cast<size_t>(t)], pe);
+      }
       out.largest_violation = std::max(out.largest_violation, g[i]);
       // The probability itself decides (z <= z* up to z*'s last bit).
       if (pb > pmax) out.satisfied = false;
     }
     out.largest_bound = std::max(out.largest_bound, out.bound[static_cast<size_t>(t)]);
-    out.largest_exact = std::max(out.largest_exact, out.exact[static_cast<size_t>(t)]);
+    if (exact) out.largest_exact = std::max(out.largest_exact, out.exact[static_cast<size_t>(t)]);
   }
   if (K == 0) out.largest_violation = 0;
   return Status::Ok();

@@ -26,6 +26,8 @@
 // |lambda_i c_i| is within the same tolerance.
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -147,9 +149,11 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
   };
   const std::vector<double> x_free = flat(free.controls);
   KeepOutReport rep;
-  st = keep_out_report(kev, x_free.data(), rep);
+  st = keep_out_report(kev, x_free.data(), rep, false);
   if (!st.ok()) return st;
   if (rep.satisfied) {
+    st = keep_out_report(kev, x_free.data(), rep);
+    if (!st.ok()) return st;
     out = std::move(free);
     out.constrained = true;
     out.keep_out = std::move(rep);
@@ -209,7 +213,7 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
       if (mr.have_value) {
         x = mr.x;
         KeepOutReport r;
-        st = keep_out_report(kev, x.data(), r);
+        st = keep_out_report(kev, x.data(), r, false);
         if (!st.ok()) return st;
         have_feasible = r.satisfied;
         if (have_feasible) x_feasible = mr.x;
@@ -234,8 +238,6 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
   if (!ev.status().ok()) return ev.status();
   LagrangianObjective L(ev, kev);
   if (have_feasible) {
-    std::vector<std::vector<double>> al_starts = start_list;
-    al_starts.insert(al_starts.begin() + 1, x_feasible);
     std::vector<double> g(static_cast<size_t>(m));
     double prev_violation = std::numeric_limits<double>::infinity();
     double f_free = free.efe.total;
@@ -243,7 +245,13 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
                        1.0, 1e4);
     status = SolverStatus::kStalled;
     for (outer = 0; outer < kMaxOuter; ++outer) {
+      // Every inner solve is run to the first-order conditions of L (the
+      // strategy's local chain: L-BFGS, its restart, SLSQP and MMA), also
+      // under the `single` strategy: one NLopt run with its own stopping
+      // rules leaves L's multipliers wrong. `single` keeps the first solve
+      // to the unconstrained plan and the feasible point.
       SolverOptions o = options.solver;
+      o.strategy = Strategy::kAuto;
       o.second_order = false;
       if (!budget(o)) {
         status = options.solver.time_limit_ms > 0 &&
@@ -253,7 +261,12 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
                      : SolverStatus::kMaxEvaluations;
         break;
       }
-      std::vector<std::vector<double>> s = outer == 0 ? al_starts : std::vector<std::vector<double>>{x};
+      // Inexact inner solves while the violation is large (the KKT test
+      // below holds the answer to the caller's tolerance).
+      o.gradient_tolerance = std::max(
+          options.solver.gradient_tolerance,
+          std::min(1e-4, std::isfinite(prev_violation) ? 0.1 * prev_violation : 1e-4));
+      const std::vector<std::vector<double>> s = {outer == 0 ? x_free : x};
       MinimizeResult mr = minimize(L, s, lower, upper, o, cancel);
       used += mr.evaluations;
       starts += mr.starts;
@@ -304,20 +317,41 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
         ++outer;
         break;
       }
-      if (violation > 0.25 * prev_violation) L.rho = std::min(kMaxRho, 10.0 * L.rho);
+      if (violation > kMargin && violation > 0.25 * prev_violation) L.rho = std::min(kMaxRho, 10.0 * L.rho);
       prev_violation = violation;
     }
     // The answer must satisfy the constraints whenever a point that does was
     // found: the feasible point of step 2 stands in for an AL point that
     // still violates them (its status says it is not a KKT point).
     KeepOutReport r;
-    st = keep_out_report(kev, x.data(), r);
+    st = keep_out_report(kev, x.data(), r, false);
     if (!st.ok()) return st;
     if (!r.satisfied) {
-      x = x_feasible;
+      // A last feasibility solve from the AL point (no EFE evaluations)
+      // moves it just inside; failing that, the feasible point of step 2.
       if (status == SolverStatus::kConverged) status = SolverStatus::kStalled;
-      message = "the augmented Lagrangian did not reach a feasible KKT point; the feasible plan "
-                "of the feasibility phase is returned";
+      message = "the augmented Lagrangian stopped short of the KKT conditions; its plan, moved "
+                "inside the keep-out constraints, is returned";
+      FeasibilityObjective v(kev);
+      SolverOptions o = options.solver;
+      o.strategy = Strategy::kAuto;
+      o.second_order = false;
+      o.max_evaluations = std::min(200, options.solver.max_evaluations - used);
+      o.time_limit_ms = 0;
+      MinimizeResult mr;
+      if (o.max_evaluations >= 1) {
+        mr = minimize(v, std::vector<std::vector<double>>{x}, lower, upper, o, cancel);
+        used += mr.evaluations;
+        ++local_solves;
+      }
+      KeepOutReport rp;
+      if (mr.have_value && keep_out_report(kev, mr.x.data(), rp, false).ok() && rp.satisfied) {
+        x = mr.x;
+      } else {
+        x = x_feasible;
+        message = "the augmented Lagrangian did not reach a feasible KKT point; the feasible plan "
+                  "of the feasibility phase is returned";
+      }
     }
   }
 

@@ -205,7 +205,20 @@ AgentSummary summarize(const Scenario& scenario, const std::string& name,
   const int rows = scenario.steps + 1;
   Eigen::MatrixXd sum_t = Eigen::MatrixXd::Zero(rows, 2), sq_t = sum_t, sum_e = sum_t, sq_e = sum_t;
   int complete = 0;
+  const KeepOut& ko = scenario.plan.keep_out;
+  s.has_keep_out = !ko.empty();
+  int collisions = 0;
   for (const Trial& tr : trials) {
+    if (s.has_keep_out) {
+      // Did the true position ever enter a disk (every stored state)?
+      bool hit = false;
+      for (const StateVec& x : tr.true_states) {
+        const Vec2 p(x(ko.position[0]), x(ko.position[1]));
+        for (const Disk& d : ko.disks) hit = hit || (p - d.center).norm() <= d.radius;
+        if (hit) break;
+      }
+      if (hit) ++collisions;
+    }
     for (size_t k = 0; k < tr.plan_ms.size(); ++k) {
       plan_ms.push_back(tr.plan_ms[k]);
       evals += tr.evaluations[k];
@@ -246,6 +259,8 @@ AgentSummary summarize(const Scenario& scenario, const std::string& name,
   mean_se(mins, s.min_station_distance_mean, s.min_station_distance_se);
   mean_se(errs, s.estimation_error_mean, s.estimation_error_se);
   s.lost_fraction = trials.empty() ? 0.0 : static_cast<double>(lost) / static_cast<double>(trials.size());
+  s.collision_fraction =
+      trials.empty() ? 0.0 : static_cast<double>(collisions) / static_cast<double>(trials.size());
   s.plan_ms_median = quantile(plan_ms, 0.5);
   s.plan_ms_p90 = quantile(plan_ms, 0.9);
   s.plan_ms_max = plan_ms.empty() ? 0.0 : *std::max_element(plan_ms.begin(), plan_ms.end());

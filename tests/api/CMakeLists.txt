@@ -17,6 +17,7 @@ add_executable(efeplan-test-api
   extremes_test.cpp
   plan_strategy_test.cpp
   error_codes_test.cpp
+  keep_out_test.cpp
 )
 # The error table's test reads the sources of api/ and server/.
 target_compile_definitions(efeplan-test-api PRIVATE EFEPLAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

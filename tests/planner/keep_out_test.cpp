@@ -97,6 +97,26 @@ TEST(KeepOut, QuadratureMatchesAPolarGridAndMonteCarlo) {
   }
 }
 
+// A Gaussian much narrower than the disk, inside it, between the first
+// quadrature samples: the probability is about 1 (closed form: the disk
+// holds the 8-sigma ellipse), and about 1/2 on the edge.
+TEST(KeepOut, QuadratureFindsNarrowGaussians) {
+  const Disk d{Vec2(0, 0), 1.0};
+  const Mat2 S = 1e-6 * Mat2::Identity();
+  for (double x : {0.0, 0.137, -0.52, 0.9}) {
+    EXPECT_NEAR(efeplan::disk_probability(Vec2(x, 0.01), S, d), 1.0, 1e-9) << x;
+  }
+  // On the edge: half the mass, less the curvature's sliver (O(sd / r)).
+  EXPECT_NEAR(efeplan::disk_probability(Vec2(1.0, 0.0), S, d), 0.5, 2e-3);
+  EXPECT_NEAR(efeplan::disk_probability(Vec2(0.0, -1.0), S, d), 0.5, 2e-3);
+  Mat2 C;
+  C << 1e-4, 0.99e-4, 0.99e-4, 1e-4;  // correlated, nearly singular
+  EXPECT_NEAR(efeplan::disk_probability(Vec2(0.3, 0.3), C, d), 1.0, 1e-9);
+  // On the edge with its long axis radial: the radial marginal's half.
+  const double h = std::sqrt(0.5);
+  EXPECT_NEAR(efeplan::disk_probability(Vec2(h, h), C, d), 0.5, 1e-3);
+}
+
 // The bound is P of the tangent half-plane (Monte Carlo of that event), is
 // never below the exact disk probability, and the ratio is what the header
 // documents.

@@ -8,7 +8,7 @@ import { agentColor, objectiveAgent, swatch, withAlpha } from './colors.js';
 import { RequestForm } from './forms.js';
 import { ellipsePoints, fmt, positionBlock } from './geometry.js';
 import { SENSOR_TYPES, goalPosition, observationDim, resizeDiagonal, stationsOf } from './model.js';
-import { axis, baseLayout, draw, pointTrace, stationTrace } from './plots.js';
+import { axis, baseLayout, draw, keepOutTraces, pointTrace, stationTrace } from './plots.js';
 import { paperPlanRequest } from './presets.js';
 
 const ARROW_SCALE = 0.15;   // plane units per unit of control in the arrows
@@ -170,6 +170,7 @@ export class PlanView {
     const markers = [];
     const stations = stationsOf(req.model);
     if (stations.length) markers.push(stationTrace(stations));
+    traces.push(...keepOutTraces(req.constraints));
     const m0 = req.belief && Array.isArray(req.belief.mean) ? req.belief.mean : null;
     if (m0 && m0.length >= 2) markers.push(pointTrace('start', 'start (belief mean)', m0, 'circle-open'));
     const goal = goalPosition(req);

@@ -66,6 +66,29 @@ export function stationTrace(stations) {
   };
 }
 
+// Keep-out disks of a request's or scenario's `constraints` as filled
+// outlines (none when there are no constraints).
+export function keepOutTraces(constraints) {
+  const disks = constraints && Array.isArray(constraints.keep_out) ? constraints.keep_out : [];
+  return disks
+    .filter((d) => d && Array.isArray(d.center) && d.center.length === 2 && Number(d.radius) > 0)
+    .map((d, i) => {
+      const x = [], y = [];
+      for (let k = 0; k <= 64; k++) {
+        const a = (2 * Math.PI * k) / 64;
+        x.push(d.center[0] + d.radius * Math.cos(a));
+        y.push(d.center[1] + d.radius * Math.sin(a));
+      }
+      return {
+        type: 'scatter', mode: 'lines', fill: 'toself', name: i === 0 ? 'keep-out' : `keep-out ${i + 1}`,
+        x, y, showlegend: i === 0,
+        line: { color: '#b42318', width: 1.5 }, fillcolor: 'rgba(180, 35, 24, 0.12)',
+        hovertemplate: `keep-out disk r = ${d.radius}<extra></extra>`,
+        meta: { kind: 'keep_out' },
+      };
+    });
+}
+
 export function pointTrace(kind, name, p, symbol, color = '#1f2328') {
   return {
     type: 'scatter', mode: 'markers', name,

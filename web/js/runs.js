@@ -10,7 +10,7 @@ import { agentColor, swatch, withAlpha } from './colors.js';
 import { RequestForm } from './forms.js';
 import { fmt, meanAndSe, ribbonPolygon } from './geometry.js';
 import { goalPosition, stationsOf } from './model.js';
-import { axis, baseLayout, draw, pointTrace, purge, resizeWithin, stationTrace } from './plots.js';
+import { axis, baseLayout, draw, keepOutTraces, pointTrace, purge, resizeWithin, stationTrace } from './plots.js';
 import { paperRunRequest } from './presets.js';
 
 const PAGE = 10;
@@ -651,6 +651,7 @@ export class RunsView {
     const markers = [];
     const stations = stationsOf(scenario.model);
     if (stations.length) markers.push(stationTrace(stations));
+    traces.push(...keepOutTraces(scenario.constraints));
     const x0 = scenario.initial_state || (state.series[0] && state.series[0].trueMean[0]);
     if (x0) markers.push(pointTrace('start', 'start', x0, 'circle-open'));
     const goal = goalPosition({ goal: scenario.goal, model: scenario.model });

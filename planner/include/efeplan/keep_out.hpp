@@ -82,9 +82,9 @@ struct DiskBound {
 DiskBound disk_bound(const Vec2& m, const Mat2& S, const Disk& disk);
 
 // The exact P(position in disk) for N(m, S), S symmetric positive definite,
-// by adaptive Simpson quadrature to an absolute error of about `tolerance`.
+// by adaptive Simpson quadrature to a relative error of about `tolerance`.
 double disk_probability(const Vec2& m, const Mat2& S, const Disk& disk,
-                        double tolerance = 1e-10);
+                        double tolerance = 1e-7);
 
 // The keep-out constraints of a control sequence over a horizon:
 //   g_{t,k}(u) = z_{t,k}(m_t(u)) - z*   (feasible when <= 0),
@@ -129,16 +129,17 @@ class KeepOutEvaluator {
   std::vector<double> prob_;
 };
 
-// Per step of a plan: the largest bound over the disks, and the largest
-// exact probability (quadrature).
+// Per step of a plan: the largest bound over the disks, and (with `exact`)
+// the largest exact probability by quadrature (else left empty).
 struct KeepOutReport {
   std::vector<double> bound;   // horizon values
-  std::vector<double> exact;   // horizon values
+  std::vector<double> exact;   // horizon values, or none
   double largest_bound = 0;
   double largest_exact = 0;
   double largest_violation = 0;  // max_i g_i, in standard deviations (<= 0: satisfied)
   bool satisfied = true;         // every bound <= max_probability
 };
-Status keep_out_report(KeepOutEvaluator& ev, const double* u, KeepOutReport& out);
+Status keep_out_report(KeepOutEvaluator& ev, const double* u, KeepOutReport& out,
+                       bool exact = true);
 
 }  // namespace efeplan

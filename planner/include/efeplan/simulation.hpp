@@ -80,6 +80,10 @@ struct AgentSummary {
   double estimation_error_mean = 0, estimation_error_se = 0;
   double lost_fraction = 0;       // trials that lost track or failed
   bool has_stations = true;       // min_station_distance is defined (not for `position`)
+  // With keep-out disks (scenario.plan.keep_out): the share of repetitions
+  // whose true position ever entered a disk (x_0 included).
+  bool has_keep_out = false;
+  double collision_fraction = 0;
   double plan_ms_median = 0, plan_ms_p90 = 0, plan_ms_max = 0;
   double evaluations_mean = 0;
   int unusable_plans = 0;         // planning steps with no plan (zero control applied)
