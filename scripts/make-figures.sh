@@ -49,4 +49,27 @@ do for [a in "EFE1 EFER EFE2 EFEU"] {
 unset multiplot
 GP
 done
+# The experiment with a keep-out disk of radius 0.3 at the station.
+kbin=${2:-$(dirname "$bin")/efeplan-keep-out-report}
+"$kbin" "$data" 100 | tee docs/figures/keep-out.txt
+gnuplot <<GP
+set terminal pngcairo size 1500,1000 font "DejaVu Sans,11"
+set output "$out/keep-out.png"
+set multiplot layout 2,3 title "kouw2024, 100 repetitions: without (top) and with (bottom) a keep-out disk r = 0.3 at the station, P <= 0.05 per planned step"
+set size ratio -1
+set xrange [-2.2:2.2]; set yrange [-2.4:2.3]
+set grid
+set key bottom left
+set object 1 circle at 0,0 size 0.3 fc rgb "#b42318" fs transparent solid 0.15 border lc rgb "#b42318" front
+do for [w in "free keepout"] {
+  do for [a in "EFE1 EFER EFE2"] {
+    set title a.(w eq "free" ? "" : ", keep-out")
+    plot "$data/".w."-".a."-trials.csv" using 1:2 with lines lc rgb "#88aaaaaa" lw 0.5 notitle, \
+         "$data/".w."-".a."-mean.csv" using 2:3 with lines lc rgb "#1f77b4" lw 3 title "mean", \
+         "<echo 0 0" using 1:2 with points pt 7 ps 1.5 lc rgb "black" title "station", \
+         "<echo 0 1" using 1:2 with points pt 9 ps 2 lc rgb "#d62728" title "goal"
+  }
+}
+unset multiplot
+GP
 echo "figures written to $out"

@@ -5,7 +5,7 @@
 // steps answered `infeasible`) and, given a directory, writes CSV files of
 // the trajectories for scripts/make-figures.sh.
 //
-//   efeplan-keep-out-report [dir] [repetitions]
+//   efeplan-keep-out-report [dir] [repetitions] [max_probability]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -20,6 +20,9 @@ using namespace efeplan;
 int main(int argc, char** argv) {
   const std::string dir = argc > 1 ? argv[1] : "";
   const int reps = argc > 2 ? std::atoi(argv[2]) : 100;
+  const double pmax = argc > 3 ? std::atof(argv[3]) : 0.05;
+  char label[64];
+  std::snprintf(label, sizeof label, "r = 0.3, p = %g", pmax);
   std::printf("| agent | keep-out | final distance to goal | min distance to station | "
               "collision fraction | infeasible steps | plan ms median / p90 | run s |\n");
   std::printf("|---|---|---|---|---|---|---|---|\n");
@@ -27,7 +30,7 @@ int main(int argc, char** argv) {
     Scenario sc = presets::kouw2024();
     if (constrained) {
       sc.plan.keep_out.disks = {Disk{Vec2(0, 0), 0.3}};
-      sc.plan.keep_out.max_probability = 0.05;
+      sc.plan.keep_out.max_probability = pmax;
     }
     MonteCarloOptions opt;
     opt.repetitions = reps;
@@ -58,7 +61,7 @@ int main(int argc, char** argv) {
         }
       }
       std::printf("| %s | %s | %.3f +- %.3f | %.3f +- %.3f | %d%% | %.1f%% | %.2f / %.2f | %.1f |\n",
-                  s.name.c_str(), constrained ? "r = 0.3, p = 0.05" : "none",
+                  s.name.c_str(), constrained ? label : "none",
                   s.final_distance_mean, s.final_distance_se, s.min_station_distance_mean,
                   s.min_station_distance_se, 100 * hits / std::max(1, reps),
                   100.0 * infeasible / std::max(1, steps), s.plan_ms_median, s.plan_ms_p90, secs);
@@ -67,7 +70,7 @@ int main(int argc, char** argv) {
                      s.collision_fraction, hits);
         return 1;
       }
-      if (dir.empty()) continue;
+      if (dir.empty() || dir == "-") continue;
       const std::string tag = std::string(constrained ? "keepout" : "free") + "-" + s.name;
       std::FILE* f = std::fopen((dir + "/" + tag + "-trials.csv").c_str(), "w");
       if (f == nullptr) return 1;
