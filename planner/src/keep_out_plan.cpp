@@ -261,12 +261,10 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
                      : SolverStatus::kMaxEvaluations;
         break;
       }
-      // Inexact inner solves while the violation is large (the KKT test
-      // below holds the answer to the caller's tolerance).
-      o.gradient_tolerance = std::max(
-          options.solver.gradient_tolerance,
-          std::min(1e-4, std::isfinite(prev_violation) ? 0.1 * prev_violation : 1e-4));
-      const std::vector<std::vector<double>> s = {outer == 0 ? x_free : x};
+      // The first solve starts from the unconstrained plan and the feasible
+      // point, the later ones from the last point.
+      std::vector<std::vector<double>> s = {x};
+      if (outer == 0) s = {x_free, x_feasible};
       MinimizeResult mr = minimize(L, s, lower, upper, o, cancel);
       used += mr.evaluations;
       starts += mr.starts;

@@ -514,3 +514,37 @@ TEST(KeepOut, InvalidKeepOutIsRejected) {
 }
 
 }  // namespace
+
+namespace {
+
+// A run's collision fraction: the repetitions whose true position entered a
+// disk, counted here from the trials' states.
+TEST(KeepOutRun, CollisionFractionCountsTheRepetitionsThatEnteredADisk) {
+  efeplan::Scenario sc = efeplan::presets::kouw2024();
+  sc.steps = 12;
+  sc.plan.keep_out.disks = {Disk{Vec2(0, 0), 0.3}, Disk{Vec2(0.5, 0.5), 0.2}};
+  efeplan::MonteCarloOptions opt;
+  opt.repetitions = 6;
+  opt.seed = 3;
+  efeplan::MonteCarloResult r;
+  const std::vector<efeplan::Agent> agents = {efeplan::presets::kouw2024_agent("EFER")};
+  ASSERT_TRUE(efeplan::run_monte_carlo(sc, agents, opt, r).ok());
+  int hits = 0;
+  for (const efeplan::Trial& t : r.trials[0]) {
+    bool hit = false;
+    for (const efeplan::StateVec& x : t.true_states) {
+      hit = hit || std::hypot(x(0), x(1)) <= 0.3 || std::hypot(x(0) - 0.5, x(1) - 0.5) <= 0.2;
+    }
+    hits += hit ? 1 : 0;
+    for (SolverStatus s : t.solver_status) EXPECT_TRUE(efeplan::solver_status_usable(s));
+  }
+  ASSERT_TRUE(r.summaries[0].has_keep_out);
+  EXPECT_DOUBLE_EQ(r.summaries[0].collision_fraction, hits / 6.0);
+  // Without disks there is no collision fraction.
+  sc.plan.keep_out = KeepOut{};
+  efeplan::MonteCarloResult free;
+  ASSERT_TRUE(efeplan::run_monte_carlo(sc, agents, opt, free).ok());
+  EXPECT_FALSE(free.summaries[0].has_keep_out);
+}
+
+}  // namespace
