@@ -21,6 +21,7 @@ add_library(efeplan_api
   src/plugins.cpp
   src/accuracy.cpp
   src/openapi_registries.cpp
+  src/constraints.cpp
   src/endpoints.cpp
   src/runs.cpp
   src/openapi.cpp

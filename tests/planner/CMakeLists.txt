@@ -17,6 +17,7 @@ set(EFEPLAN_PLANNER_TESTS
   strategy
   plugins
   moments
+  keep_out
 )
 foreach(name IN LISTS EFEPLAN_PLANNER_TESTS)
   set(target efeplan-test-planner-${name})

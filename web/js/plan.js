@@ -13,7 +13,7 @@ import { RequestForm, getAt, setAt } from './forms.js';
 import { ellipsePoints, fmt } from './geometry.js';
 import { fitDimensions, goalPosition, modelFields, stationsOf } from './model.js';
 import { objectiveFields, solverFields } from './objective.js';
-import { axis, baseLayout, draw, pointTrace, stationTrace } from './plots.js';
+import { axis, baseLayout, draw, keepOutTraces, pointTrace, stationTrace } from './plots.js';
 import { paperPlanRequest } from './presets.js';
 import { Placer } from './scenario.js';
 
@@ -285,6 +285,7 @@ export class PlanView {
     const pos = caps.layout(req.model && req.model.dynamics).position;
     const stations = stationsOf(caps, req.model);
     if (stations.length) markers.push(stationTrace(stations));
+    traces.push(...keepOutTraces(req.constraints));
     const m0 = req.belief && Array.isArray(req.belief.mean) ? req.belief.mean : null;
     const start = m0 ? [m0[pos[0]], m0[pos[1]]] : null;
     if (start && start.every((v) => typeof v === 'number')) markers.push(pointTrace('start', 'start (belief mean)', start, 'circle-open'));

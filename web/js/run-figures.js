@@ -7,7 +7,7 @@
 import { agentColor, withAlpha } from './colors.js';
 import { ellipsePoints, fmt, meanAndSe, ribbonPolygon } from './geometry.js';
 import { goalPosition, stationsOf } from './model.js';
-import { axis, baseLayout, draw, pointTrace, stationTrace } from './plots.js';
+import { axis, baseLayout, draw, keepOutTraces, pointTrace, stationTrace } from './plots.js';
 import { block } from './plan.js';
 
 const pos2 = (row) => [row[0], row[1]];
@@ -48,6 +48,7 @@ export function scenarioMarkers(caps, scenario, start) {
   const markers = [];
   const stations = stationsOf(caps, scenario.model);
   if (stations.length) markers.push(stationTrace(stations));
+  markers.push(...keepOutTraces(scenario.constraints));
   if (start) markers.push(pointTrace('start', 'start', start, 'circle-open'));
   const goal = goalPosition(caps, { goal: scenario.goal, goal_position: scenario.goal_position }, scenario.model);
   if (goal) markers.push(pointTrace('goal', 'goal', goal, 'star'));
