@@ -5,6 +5,7 @@
 #include <set>
 #include <string>
 
+#include "efeplan/keep_out.hpp"
 #include "efeplan/optimizer.hpp"
 #include "wire.hpp"
 
@@ -510,7 +511,13 @@ json capabilities() {
         {"description", "several starts, screening, full local solves of the best, second-order "
                         "check with escapes (the default)"}},
        {{"name", "single"}, {"description", "one local solve from the initial controls"}}});
-  out["constraint_kinds"] = json::array();
+  out["constraint_kinds"] = json::array(
+      {{{"name", "keep_out"},
+        {"description",
+         "disks the planned positions stay out of: at every planned step and for every disk "
+         "P(position in disk) <= max_probability under the predicted state Gaussian "
+         "(\"constraints\": {\"keep_out\": [{\"center\", \"radius\"}], \"max_probability\"})"},
+        {"max_disks", kMaxKeepOutDisks}}});
   return out;
 }
 
