@@ -22,12 +22,13 @@ RUN scripts/bootstrap.sh && rm -rf /var/lib/apt/lists/*
 COPY . .
 # Benchmarks are not part of the image or of its tests. The tests run here are
 # the fast ones that need nothing beyond bootstrap without --test: not the
-# slow, browser, container or hardening (crash loop, disk full) tests, nor the
+# slow, browser, container, hardening (crash loop, disk full) or Python client
+# tests (their python3-venv, numpy and npm packages come with --test), nor the
 # OpenAPI validator (its npm packages come with --test); the short fuzz run
 # skips itself without clang.
 RUN cmake --preset release -DEFEPLAN_BUILD_BENCH=OFF \
  && cmake --build --preset release -j "$(nproc)" \
- && ctest --preset release -LE "slow|web|container|hardening" -E "openapi\.validator" -j "$(nproc)" \
+ && ctest --preset release -LE "slow|web|container|hardening|python" -E "openapi\.validator" -j "$(nproc)" \
  && cmake --install build/release --prefix /opt/efeplan \
  && test -x /opt/efeplan/bin/efeplan-server \
  && test -f /opt/efeplan/share/efeplan/web/index.html \
