@@ -3,6 +3,8 @@
 // from the answer's own predicted states; infeasible problems are answered
 // (200) with status `infeasible`; bad constraints are 422 with a pointer;
 // run configs store the disks.
+#include <functional>
+#include <vector>
 #include <cmath>
 #include <limits>
 
@@ -109,7 +111,8 @@ TEST(KeepOutApi, BadConstraintsAre422WithAPointer) {
     };
   };
   const json disk = json::parse(R"({"center": [0, 0], "radius": 0.3})");
-  for (const auto& with : {plan_with, efe_with}) {
+  using Call = std::function<std::function<void()>(const json&)>;
+  for (const Call& with : std::vector<Call>{plan_with, efe_with}) {
     expect_api_error(with(json::parse(R"({"keep_out": [{"center": [0, 0], "radius": -0.3}]})")),
                      422, "out_of_range", "/constraints/keep_out/0/radius");
     expect_api_error(with(json::parse(R"({"keep_out": [{"center": [0, 0], "radius": 0}]})")),
