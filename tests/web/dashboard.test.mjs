@@ -698,7 +698,10 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.waitForFunction(() => document.getElementById('run-play-button').textContent === 'Play'
       && document.getElementById('run-play-step').value === document.getElementById('run-play-step').max, null, { timeout: 20_000 });
     await shot('run-playback.png');
-    // Export the figure's data as CSV from its mode bar.
+    // Export the figure's data as CSV from its mode bar (at step 2, where a
+    // horizon was planned; the last step plans none).
+    await page.locator('#run-play-step').fill('2');
+    await page.waitForFunction(() => (document.getElementById('run-playback-plot').data || []).some((t) => t.meta && t.meta.kind === 'playback-planned'));
     await page.hover('#run-playback-plot');
     const [csv] = await Promise.all([page.waitForEvent('download'), page.click('#run-playback-plot .modebar-btn[data-title="Download the data as CSV"]')]);
     const lines = readFileSync(await csv.path(), 'utf8').trim().split('\n');
