@@ -212,7 +212,8 @@ export class AccuracyView {
     const eb = this.errorTable.querySelector('tbody');
     eh.textContent = '';
     eb.textContent = '';
-    const keys = [['kl', 'KL(ref ‖ approx) on p(y)'], ['mean', 'max |mean error|'], ['cov', 'max |cov error|'], ['cross_cov', 'max |cross-cov error|'], ['conditional_cov', 'max |conditional cov error|'], ['ambiguity', 'ambiguity error']];
+    // KL on p(y), then the largest absolute error of each moment.
+    const keys = [['kl', 'KL(ref ‖ approx)'], ['mean', 'mean'], ['cov', 'cov'], ['cross_cov', 'cross-cov'], ['conditional_cov', 'conditional cov'], ['ambiguity', 'ambiguity']];
     const er = document.createElement('tr');
     for (const [k, text] of [['', 'Approximation'], ...keys]) {
       const th = document.createElement('th');
@@ -357,7 +358,7 @@ export class AccuracyView {
     const { zmin, zmax } = drawMaps(this.mapPlot, {
       names, values: response.values, x: response.x, y: response.y, stations: stationsOf(caps, request.model),
       goal: goalPosition(caps, request, request.model), colorTitle: log ? 'log10 KL (nats)' : 'KL (nats)', clipPct: 95,
-      labels: [labels[pos[0]], labels[pos[1]]], colorscale: 'Magma', kind: 'error-map', log, colorOf: this.colorOf,
+      labels: [labels[pos[0]], labels[pos[1]]], colorscale: 'YlOrRd', reversescale: true, ygap: 0.2, height: 80 + 300 * Math.ceil(names.length / 2), kind: 'error-map', log, colorOf: this.colorOf,
     });
     const bad = names.map((n) => `${n}: ${undefinedPoints(response.values[n])}`).join(', ');
     document.getElementById('accuracy-map-caption').textContent = `KL(reference ‖ approximation) of p(y) at the belief N(point, S) with S from the form, the velocity part from its mean; `

@@ -10,7 +10,7 @@ import { axis, baseLayout, draw } from './plots.js';
 // {zmin, zmax} of the shared scale.
 export function drawMaps(plot, {
   names, values, x, y, stations = [], goal = null, minimizers = {}, colorTitle, clipPct = 95, style = 'heatmap',
-  labels = ['x1', 'x2'], colorscale = 'Viridis', placing = false, kind = 'landscape', log = false, colorOf = agentColor,
+  labels = ['x1', 'x2'], colorscale = 'Viridis', placing = false, kind = 'landscape', log = false, colorOf = agentColor, reversescale = false, ygap = 0.16, height = undefined,
 }) {
   const tf = log ? (v) => (typeof v === 'number' && v > 0 ? Math.log10(v) : null) : (v) => v;
   const shown = Object.fromEntries(names.map((n) => [n, log ? values[n].map((col) => col.map(tf)) : values[n]]));
@@ -21,15 +21,16 @@ export function drawMaps(plot, {
   const rows = Math.ceil(names.length / cols);
   const traces = [];
   const layout = baseLayout({
-    grid: { rows, columns: cols, pattern: 'independent', xgap: 0.14, ygap: 0.16 },
+    grid: { rows, columns: cols, pattern: 'independent', xgap: 0.14, ygap },
     coloraxis: {
-      cmin: zmin, cmax: zmax, colorscale,
+      cmin: zmin, cmax: zmax, colorscale, reversescale,
       colorbar: { title: { text: colorTitle, side: 'right' }, thickness: 14, len: 0.9 },
     },
     showlegend: false,
     annotations: [],
     margin: { l: 56, r: 16, t: 36, b: 44 },
     dragmode: placing ? false : 'zoom',
+    ...(height ? { height } : {}),
   });
   names.forEach((name, k) => {
     const ax = k === 0 ? '' : String(k + 1);
