@@ -574,6 +574,8 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
       await page.waitForFunction((n) => (document.getElementById('plan-plot').data || []).filter((tr) => tr.meta && tr.meta.kind === 'plan-means').length === n
         || document.getElementById('plan-form-error').hidden === false, plans, { timeout: 120_000 });
       assert.equal(await page.isHidden('#plan-form-error'), true, `${t.name}: ${await page.innerText('#plan-form-error')}`);
+      // The controls plot is drawn after the plane's: wait for this plan's bars.
+      await page.waitForFunction((n) => (document.getElementById('plan-controls').data || []).some((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === n), plans, { timeout: 60_000 });
       // The state labels and every control are plotted.
       const ctl = await plotData('plan-controls');
       const comps = new Set(ctl.filter((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === plans).map((d) => d.meta.component));
