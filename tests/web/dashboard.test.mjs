@@ -575,10 +575,12 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
         || document.getElementById('plan-form-error').hidden === false, plans, { timeout: 120_000 });
       assert.equal(await page.isHidden('#plan-form-error'), true, `${t.name}: ${await page.innerText('#plan-form-error')}`);
       // The controls plot is drawn after the plane's: wait for this plan's bars.
-      await page.waitForFunction((n) => (document.getElementById('plan-controls').data || []).some((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === n), plans, { timeout: 60_000 });
+      await page.waitForFunction(() => (document.getElementById('plan-controls').data || []).some((d) => d.meta && d.meta.kind === 'plan-control'), null, { timeout: 60_000 });
       // The state labels and every control are plotted.
       const ctl = await plotData('plan-controls');
-      const comps = new Set(ctl.filter((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === plans).map((d) => d.meta.component));
+      // The newest plan's bars (plan ids count every plan of the page, not of this test).
+      const newest = Math.max(...ctl.filter((d) => d.meta && d.meta.kind === 'plan-control').map((d) => d.meta.plan));
+      const comps = new Set(ctl.filter((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === newest).map((d) => d.meta.component));
       assert.equal(comps.size, preset.control_dim, `${t.name}: ${comps.size} controls plotted`);
       const meanLabel = await page.locator('#plan-form .field[data-path="/belief/mean"] label').innerText();
       assert.ok(meanLabel.includes(preset.state.dim === 6 ? 'x1, x2, x3, v1, v2, v3' : 'x1, x2, v1, v2'), meanLabel);
