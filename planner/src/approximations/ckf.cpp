@@ -12,7 +12,7 @@ namespace efeplan {
 
 namespace {
 
-class Cubature final : public ApproximationRule {
+class Cubature final : public approximations::QuadratureRule {
  public:
   Status prepare(const Sensor& sensor, const StateMat& S, const UtParams& p,
                  CovarianceContext& ctx) const override {
@@ -33,15 +33,6 @@ class Cubature final : public ApproximationRule {
     }
     ctx.K = ctx.L;
     return Status::Ok();
-  }
-  Status moments(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const ReadVec& z,
-                 const CovarianceContext& ctx, bool gradient, ObsMoments& out) const override {
-    return approximations::quadrature_moments(sensor, R, z, ctx, gradient, out);
-  }
-  Status joint(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const StateVec& m,
-               const StateMat& /*S*/, const CovarianceContext& ctx,
-               JointGaussian& out) const override {
-    return approximations::quadrature_joint(sensor, R, m, ctx, out);
   }
 };
 

@@ -21,7 +21,7 @@ namespace {
 constexpr int kMaxOrder = 20;
 constexpr int kMaxPoints = 4096;
 
-class GaussHermite final : public ApproximationRule {
+class GaussHermite final : public approximations::QuadratureRule {
  public:
   Status validate(const UtParams& p, const Sensor& sensor, int /*dx*/) const override {
     if (p.order < 2 || p.order > kMaxOrder) {
@@ -81,15 +81,6 @@ class GaussHermite final : public ApproximationRule {
       return Status::Error(Code::kNotPositiveDefinite, "state covariance is not positive definite");
     }
     return Status::Ok();
-  }
-  Status moments(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const ReadVec& z,
-                 const CovarianceContext& ctx, bool gradient, ObsMoments& out) const override {
-    return approximations::quadrature_moments(sensor, R, z, ctx, gradient, out);
-  }
-  Status joint(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const StateVec& m,
-               const StateMat& /*S*/, const CovarianceContext& ctx,
-               JointGaussian& out) const override {
-    return approximations::quadrature_joint(sensor, R, m, ctx, out);
   }
 };
 

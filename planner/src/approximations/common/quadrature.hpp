@@ -20,4 +20,19 @@ Status quadrature_moments(const Sensor& sensor, const ObsMat& R, const ReadVec& 
 Status quadrature_joint(const Sensor& sensor, const ObsMat& R, const StateVec& m,
                         const CovarianceContext& ctx, JointGaussian& out);
 
+// A rule of points and weights: its file writes `prepare` (the points) and,
+// if it has parameters to check, `validate`; the moments are these.
+class QuadratureRule : public ApproximationRule {
+ public:
+  Status moments(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const ReadVec& z,
+                 const CovarianceContext& ctx, bool gradient, ObsMoments& out) const override {
+    return quadrature_moments(sensor, R, z, ctx, gradient, out);
+  }
+  Status joint(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const StateVec& m,
+               const StateMat& /*S*/, const CovarianceContext& ctx,
+               JointGaussian& out) const override {
+    return quadrature_joint(sensor, R, m, ctx, out);
+  }
+};
+
 }  // namespace efeplan::approximations

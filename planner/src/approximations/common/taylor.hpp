@@ -15,4 +15,24 @@ Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const 
 Status taylor_joint(const Sensor& sensor, const ObsMat& R, bool second, const StateVec& m,
                     const StateMat& S, const CovarianceContext& ctx, JointGaussian& out);
 
+// ET1 (second = false) and ET2 (second = true): no per-covariance data
+// beyond S_ss, which make_covariance_context gathers.
+template <bool Second>
+class TaylorRule final : public ApproximationRule {
+ public:
+  Status prepare(const Sensor& /*sensor*/, const StateMat& /*S*/, const UtParams& /*p*/,
+                 CovarianceContext& /*ctx*/) const override {
+    return Status::Ok();
+  }
+  Status moments(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const ReadVec& z,
+                 const CovarianceContext& ctx, bool gradient, ObsMoments& out) const override {
+    return taylor_moments(sensor, R, Second, z, ctx.Sss, gradient, out);
+  }
+  Status joint(const Sensor& sensor, const ObsMat& R, const UtParams& /*p*/, const StateVec& m,
+               const StateMat& S, const CovarianceContext& ctx,
+               JointGaussian& out) const override {
+    return taylor_joint(sensor, R, Second, m, S, ctx, out);
+  }
+};
+
 }  // namespace efeplan::approximations
