@@ -51,6 +51,26 @@ Gaussian belief_for(int dx) {
   return b;
 }
 
+// The measured loop of the EFE benchmarks: evaluations with gradient at fixed
+// controls, counting heap allocations into the allocs_per_eval counter.
+void measure_evaluations(benchmark::State& state, EfeEvaluator& ev, int T) {
+  std::vector<double> u(static_cast<size_t>(T * 2)), g(u.size());
+  for (size_t i = 0; i < u.size(); ++i) u[i] = 0.3 * std::sin(1.0 + static_cast<double>(i));
+  double total = 0;
+  g_allocations = 0;
+  g_counting = true;
+  long evals = 0;
+  for (auto _ : state) {
+    const Status st = ev.evaluate(u.data(), g.data(), total);
+    benchmark::DoNotOptimize(st);
+    benchmark::DoNotOptimize(total);
+    ++evals;
+  }
+  g_counting = false;
+  state.counters["allocs_per_eval"] =
+      static_cast<double>(g_allocations.load()) / static_cast<double>(evals);
+}
+
 const char* kAgents[] = {"EFE1", "EFE2", "EFER", "EFEU", "MPC"};
 
 // args: agent index, horizon, D_x / 2
@@ -71,20 +91,7 @@ void BM_EfeGradient(benchmark::State& state) {
     state.SkipWithError(ev.status().message.c_str());
     return;
   }
-  std::vector<double> u(static_cast<size_t>(T * 2)), g(u.size());
-  for (size_t i = 0; i < u.size(); ++i) u[i] = 0.3 * std::sin(1.0 + static_cast<double>(i));
-  double total = 0;
-  g_allocations = 0;
-  g_counting = true;
-  long evals = 0;
-  for (auto _ : state) {
-    const Status st = ev.evaluate(u.data(), g.data(), total);
-    benchmark::DoNotOptimize(st);
-    benchmark::DoNotOptimize(total);
-    ++evals;
-  }
-  g_counting = false;
-  state.counters["allocs_per_eval"] = static_cast<double>(g_allocations.load()) / static_cast<double>(evals);
+  measure_evaluations(state, ev, T);
   state.SetLabel(name + " T=" + std::to_string(T) + " Dx=" + std::to_string(model.state_dim()));
 }
 BENCHMARK(BM_EfeGradient)
@@ -113,21 +120,7 @@ void BM_EfeGradientByApproximation(benchmark::State& state) {
     state.SkipWithError(ev.status().message.c_str());
     return;
   }
-  std::vector<double> u(static_cast<size_t>(T * 2)), g(u.size());
-  for (size_t i = 0; i < u.size(); ++i) u[i] = 0.3 * std::sin(1.0 + static_cast<double>(i));
-  double total = 0;
-  g_allocations = 0;
-  g_counting = true;
-  long evals = 0;
-  for (auto _ : state) {
-    const Status st = ev.evaluate(u.data(), g.data(), total);
-    benchmark::DoNotOptimize(st);
-    benchmark::DoNotOptimize(total);
-    ++evals;
-  }
-  g_counting = false;
-  state.counters["allocs_per_eval"] =
-      static_cast<double>(g_allocations.load()) / static_cast<double>(evals);
+  measure_evaluations(state, ev, T);
   state.SetLabel(types[idx]->name +
                  (types[idx]->name == "GH" ? " p=" + std::to_string(o.ut.order) : "") +
                  " Dx=" + std::to_string(model.state_dim()));
