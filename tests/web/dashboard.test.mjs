@@ -574,9 +574,13 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
       await page.waitForFunction((n) => (document.getElementById('plan-plot').data || []).filter((tr) => tr.meta && tr.meta.kind === 'plan-means').length === n
         || document.getElementById('plan-form-error').hidden === false, plans, { timeout: 120_000 });
       assert.equal(await page.isHidden('#plan-form-error'), true, `${t.name}: ${await page.innerText('#plan-form-error')}`);
+      // The controls plot is drawn after the plane's: wait for this plan's bars.
+      await page.waitForFunction(() => (document.getElementById('plan-controls').data || []).some((d) => d.meta && d.meta.kind === 'plan-control'), null, { timeout: 60_000 });
       // The state labels and every control are plotted.
       const ctl = await plotData('plan-controls');
-      const comps = new Set(ctl.filter((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === plans).map((d) => d.meta.component));
+      // The newest plan's bars (plan ids count every plan of the page, not of this test).
+      const newest = Math.max(...ctl.filter((d) => d.meta && d.meta.kind === 'plan-control').map((d) => d.meta.plan));
+      const comps = new Set(ctl.filter((d) => d.meta && d.meta.kind === 'plan-control' && d.meta.plan === newest).map((d) => d.meta.component));
       assert.equal(comps.size, preset.control_dim, `${t.name}: ${comps.size} controls plotted`);
       const meanLabel = await page.locator('#plan-form .field[data-path="/belief/mean"] label').innerText();
       assert.ok(meanLabel.includes(preset.state.dim === 6 ? 'x1, x2, x3, v1, v2, v3' : 'x1, x2, v1, v2'), meanLabel);
@@ -698,7 +702,10 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.waitForFunction(() => document.getElementById('run-play-button').textContent === 'Play'
       && document.getElementById('run-play-step').value === document.getElementById('run-play-step').max, null, { timeout: 20_000 });
     await shot('run-playback.png');
-    // Export the figure's data as CSV from its mode bar.
+    // Export the figure's data as CSV from its mode bar (at step 2, where a
+    // horizon was planned; the last step plans none).
+    await page.locator('#run-play-step').fill('2');
+    await page.waitForFunction(() => (document.getElementById('run-playback-plot').data || []).some((t) => t.meta && t.meta.kind === 'playback-planned'));
     await page.hover('#run-playback-plot');
     const [csv] = await Promise.all([page.waitForEvent('download'), page.click('#run-playback-plot .modebar-btn[data-title="Download the data as CSV"]')]);
     const lines = readFileSync(await csv.path(), 'utf8').trim().split('\n');
