@@ -33,6 +33,7 @@ if(TARGET efeplan::api)
     src/http.cpp
     src/runs.cpp
     src/routes.cpp
+    src/query.cpp
   )
   add_library(efeplan::server ALIAS efeplan_server_lib)
   target_include_directories(efeplan_server_lib PUBLIC

@@ -23,11 +23,35 @@
 
 namespace efeplan::api {
 
+ApiError::ApiError(int status, std::vector<ErrorDetail> problems)
+    : ApiError(status, problems.empty() ? std::string("invalid_value") : problems.front().code,
+               problems.empty() ? std::string("the request is invalid") : problems.front().message,
+               problems.empty() ? std::string() : problems.front().path) {
+  if (problems.size() > kMaxErrorDetails) problems.resize(kMaxErrorDetails);
+  details_ = std::move(problems);
+}
+
+std::vector<ErrorDetail> ApiError::details() const {
+  if (!details_.empty()) return details_;
+  return {ErrorDetail{code_, std::string(what()), path_}};
+}
+
 json ApiError::to_json() const {
   json e = json::object();
   e["code"] = code_;
   e["message"] = std::string(what());
   if (!path_.empty()) e["path"] = path_;
+  if (status_ == 422) {
+    json list = json::array();
+    for (const ErrorDetail& d : details()) {
+      json one = json::object();
+      one["code"] = d.code;
+      one["message"] = d.message;
+      if (!d.path.empty()) one["path"] = d.path;
+      list.push_back(std::move(one));
+    }
+    e["details"] = std::move(list);
+  }
   json out = json::object();
   out["error"] = std::move(e);
   return out;

@@ -110,35 +110,63 @@ struct Problem {
   Objective objective;
 };
 
-Problem parse_problem(const Field& r) {
-  Problem p;
-  p.model = detail::parse_model(r.required("model"));
-  p.belief = detail::parse_belief(r.required("belief"), p.model);
-  p.goal = detail::parse_goal(r.required("goal"), p.model);
-  p.objective = detail::parse_objective(r.required("objective"), p.model,
-                                        p.goal.state ? &*p.goal.state : nullptr);
-  return p;
+// Each part checked on its own (every mistake kept in `c`): the belief, the
+// goal and the objective need the model's dimensions (the objective the
+// goal's state too), so without a valid model they are only looked for.
+// `model` is the model when it is valid (for the fields that need only it).
+std::optional<Problem> parse_problem(const Field& r, detail::Collector& c,
+                                     std::optional<Model>& model) {
+  const auto present = [&](const char* key) { c.check([&] { (void)r.required(key); }); };
+  model = c.value([&] { return detail::parse_model(r.required("model")); });
+  if (!model) {
+    for (const char* key : {"belief", "goal", "objective"}) present(key);
+    return std::nullopt;
+  }
+  const auto belief = c.value([&] { return detail::parse_belief(r.required("belief"), *model); });
+  const auto goal = c.value([&] { return detail::parse_goal(r.required("goal"), *model); });
+  std::optional<Objective> objective;
+  if (goal) {
+    objective = c.value([&] {
+      return detail::parse_objective(r.required("objective"), *model,
+                                     goal->state ? &*goal->state : nullptr);
+    });
+  } else {
+    present("objective");
+  }
+  if (!belief || !goal || !objective) return std::nullopt;
+  return Problem{*model, *belief, *goal, *objective};
 }
 
 }  // namespace
 
 json filter(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "approximation", "ut", "control", "observation", "steps"},
-               "a filter request");
-  const Model model = detail::parse_model(r.required("model"));
-  Gaussian belief = detail::parse_belief(r.required("belief"), model);
-  const Approximation approx = detail::parse_approximation(r.required("approximation"));
-  UtParams ut;
-  if (auto u = r.optional("ut")) {
-    if (approx != Approximation::kUT) {
-      u->fail(codes::kUnknownField, "'ut' applies to approximation UT only");
-    }
-    ut = detail::parse_ut(*u, model.state_dim());
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    r.allow_only({"model", "belief", "approximation", "ut", "control", "observation", "steps"},
+                 "a filter request");
+  });
+  // The belief, the UT's parameters and the steps need the model's
+  // dimensions: without a valid model only the belief is looked for.
+  const auto parsed_model = c.value([&] { return detail::parse_model(r.required("model")); });
+  std::optional<Gaussian> parsed_belief;
+  if (parsed_model) {
+    parsed_belief =
+        c.value([&] { return detail::parse_belief(r.required("belief"), *parsed_model); });
+  } else {
+    c.check([&] { (void)r.required("belief"); });
   }
-  const int du = model.control_dim(), dy = model.obs_dim();
-  const std::string du_name = "D_u = " + std::to_string(du),
-                    dy_name = "D_y = " + std::to_string(dy);
+  const auto parsed_approx =
+      c.value([&] { return detail::parse_approximation(r.required("approximation")); });
+  std::optional<UtParams> parsed_ut = UtParams{};
+  if (auto u = r.optional("ut"); u && parsed_model && parsed_approx) {
+    parsed_ut = c.value([&] {
+      if (*parsed_approx != Approximation::kUT) {
+        u->fail(codes::kUnknownField, "'ut' applies to approximation UT only");
+      }
+      return detail::parse_ut(*u, parsed_model->state_dim());
+    });
+  }
 
   struct StepIn {
     ControlVec u;
@@ -146,37 +174,53 @@ json filter(const json& request, const Limits& limits) {
     std::string path;      // of the step's control
     std::string obs_path;  // of its observation
   };
-  std::vector<StepIn> steps;
-  if (auto fs = r.optional("steps")) {
-    for (const char* key : {"control", "observation"}) {
-      if (r.has(key)) {
-        detail::reject(codes::kConflictingFields,
-                       "give either 'steps' or one 'control' and 'observation', not both",
-                       r.path_to(key));
+  std::optional<std::vector<StepIn>> parsed_steps;
+  if (parsed_model)
+    parsed_steps = c.value([&] {
+      const int du = parsed_model->control_dim(), dy = parsed_model->obs_dim();
+      const std::string du_name = "D_u = " + std::to_string(du),
+                        dy_name = "D_y = " + std::to_string(dy);
+      std::vector<StepIn> steps;
+      if (auto fs = r.optional("steps")) {
+        for (const char* key : {"control", "observation"}) {
+          if (r.has(key)) {
+            detail::reject(codes::kConflictingFields,
+                           "give either 'steps' or one 'control' and 'observation', not both",
+                           r.path_to(key));
+          }
+        }
+        if (fs->value().is_array() &&
+            fs->value().size() > static_cast<std::size_t>(limits.max_steps)) {
+          fs->fail(codes::kLimitExceeded, std::to_string(fs->value().size()) +
+                                              " steps exceed this server's limit of " +
+                                              std::to_string(limits.max_steps) + " (--max-steps)");
+        }
+        for (const Field& s :
+             fs->elements(1, static_cast<std::size_t>(limits.max_steps), "steps")) {
+          s.allow_only({"control", "observation"}, "a filter step");
+          StepIn in;
+          in.u = s.required("control").vector<ControlVec>(du, du_name);
+          in.y = s.required("observation").vector<ObsVec>(dy, dy_name);
+          in.path = s.path_to("control");
+          in.obs_path = s.path_to("observation");
+          steps.push_back(std::move(in));
+        }
+      } else {
+        StepIn in;
+        in.u = r.required("control").vector<ControlVec>(du, du_name);
+        in.y = r.required("observation").vector<ObsVec>(dy, dy_name);
+        in.path = "/control";
+        in.obs_path = "/observation";
+        steps.push_back(std::move(in));
       }
-    }
-    if (fs->value().is_array() && fs->value().size() > static_cast<std::size_t>(limits.max_steps)) {
-      fs->fail(codes::kLimitExceeded, std::to_string(fs->value().size()) +
-                                          " steps exceed this server's limit of " +
-                                          std::to_string(limits.max_steps) + " (--max-steps)");
-    }
-    for (const Field& s : fs->elements(1, static_cast<std::size_t>(limits.max_steps), "steps")) {
-      s.allow_only({"control", "observation"}, "a filter step");
-      StepIn in;
-      in.u = s.required("control").vector<ControlVec>(du, du_name);
-      in.y = s.required("observation").vector<ObsVec>(dy, dy_name);
-      in.path = s.path_to("control");
-      in.obs_path = s.path_to("observation");
-      steps.push_back(std::move(in));
-    }
-  } else {
-    StepIn in;
-    in.u = r.required("control").vector<ControlVec>(du, du_name);
-    in.y = r.required("observation").vector<ObsVec>(dy, dy_name);
-    in.path = "/control";
-    in.obs_path = "/observation";
-    steps.push_back(std::move(in));
-  }
+      return steps;
+    });
+  c.finish();
+  const Model& model = *parsed_model;
+  Gaussian belief = *parsed_belief;
+  const Approximation approx = *parsed_approx;
+  const UtParams& ut = *parsed_ut;
+  const std::vector<StepIn>& steps = *parsed_steps;
 
   json out_steps = json::array();
   for (std::size_t i = 0; i < steps.size(); ++i) {
@@ -217,18 +261,31 @@ json filter(const json& request, const Limits& limits) {
 
 json efe(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "goal", "objective", "controls", "response"},
-               "an EFE request");
-  Problem p = parse_problem(r);
-  const ResponseParts parts = parse_response_parts(r);
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    r.allow_only({"model", "belief", "goal", "objective", "controls", "response"},
+                 "an EFE request");
+  });
+  std::optional<Model> model;
+  const std::optional<Problem> problem = parse_problem(r, c, model);
+  const auto response_parts = c.value([&] { return parse_response_parts(r); });
+  const auto parsed_controls = c.value([&] {
+    const Field fc = r.required("controls");
+    if (fc.value().is_array() && fc.value().size() > static_cast<std::size_t>(limits.max_horizon)) {
+      fc.fail(codes::kLimitExceeded, std::to_string(fc.value().size()) +
+                                         " control steps exceed this server's horizon limit of " +
+                                         std::to_string(limits.max_horizon) + " (--max-horizon)");
+    }
+    // The shape needs D_u: without a valid model only the field is looked for.
+    if (!model) return Eigen::MatrixXd();
+    const int du = model->control_dim();
+    return fc.matrix<Eigen::MatrixXd>(-1, du, "D_u = " + std::to_string(du));
+  });
+  c.finish();
+  Problem p = *problem;
+  const ResponseParts parts = *response_parts;
   const int du = p.model.control_dim();
-  const Field fc = r.required("controls");
-  if (fc.value().is_array() && fc.value().size() > static_cast<std::size_t>(limits.max_horizon)) {
-    fc.fail(codes::kLimitExceeded, std::to_string(fc.value().size()) +
-                                       " control steps exceed this server's horizon limit of " +
-                                       std::to_string(limits.max_horizon) + " (--max-horizon)");
-  }
-  const auto controls = fc.matrix<Eigen::MatrixXd>(-1, du, "D_u = " + std::to_string(du));
+  const Eigen::MatrixXd& controls = *parsed_controls;
   const int horizon = static_cast<int>(controls.rows());
 
   EfeEvaluator ev(p.model, p.belief, p.goal.goal, p.objective, horizon);
@@ -258,12 +315,25 @@ json efe(const json& request, const Limits& limits) {
 
 json plan(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "goal", "objective", "horizon", "control_bounds", "solver",
-                "initial_controls", "response"},
-               "a plan request");
-  Problem p = parse_problem(r);
-  const ResponseParts parts = parse_response_parts(r);
-  const PlanOptions options = detail::parse_plan_options(r, p.model, limits);
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    r.allow_only({"model", "belief", "goal", "objective", "horizon", "control_bounds", "solver",
+                  "initial_controls", "response"},
+                 "a plan request");
+  });
+  std::optional<Model> model;
+  const std::optional<Problem> problem = parse_problem(r, c, model);
+  const auto response_parts = c.value([&] { return parse_response_parts(r); });
+  std::optional<PlanOptions> plan_options;
+  if (model) {
+    plan_options = c.value([&] { return detail::parse_plan_options(r, *model, limits); });
+  } else {
+    c.check([&] { (void)r.required("horizon"); });
+  }
+  c.finish();
+  Problem p = *problem;
+  const ResponseParts parts = *response_parts;
+  const PlanOptions options = *plan_options;
   PlanResult res;
   const Status st = efeplan::plan(p.model, p.belief, p.goal.goal, p.objective, options, res);
   if (!st.ok()) {
@@ -340,64 +410,94 @@ json grid_json(const Eigen::MatrixXd& v,
 
 json landscape(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "goal", "cov", "base_state", "x", "y", "objectives", "components"},
-               "a landscape request");
-  const Model model = detail::parse_model(r.required("model"));
-  const detail::GoalWire goal = detail::parse_goal(r.required("goal"), model);
-  const int dx = model.state_dim();
-  const std::string dx_name = "D_x = " + std::to_string(dx);
-  const StateMat cov = detail::state_covariance(r.required("cov"), dx, dx_name);
-  StateVec base = StateVec::Zero(dx);
-  if (auto b = r.optional("base_state")) base = b->vector<StateVec>(dx, dx_name);
-  const GridAxis gx = parse_axis(r.required("x"), limits);
-  const GridAxis gy = parse_axis(r.required("y"), limits);
-  bool components = false;
-  if (auto c = r.optional("components")) components = c->boolean();
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    r.allow_only({"model", "goal", "cov", "base_state", "x", "y", "objectives", "components"},
+                 "a landscape request");
+  });
+  // The goal, the covariance, the base state and the objectives need the
+  // model's dimensions: without a valid model the goal and the covariance
+  // are only looked for.
+  const auto parsed_model = c.value([&] { return detail::parse_model(r.required("model")); });
+  std::optional<detail::GoalWire> parsed_goal;
+  std::optional<StateMat> parsed_cov;
+  std::optional<StateVec> parsed_base;
+  if (parsed_model) {
+    const int mdx = parsed_model->state_dim();
+    const std::string mdx_name = "D_x = " + std::to_string(mdx);
+    parsed_goal = c.value([&] { return detail::parse_goal(r.required("goal"), *parsed_model); });
+    parsed_cov =
+        c.value([&] { return detail::state_covariance(r.required("cov"), mdx, mdx_name); });
+    parsed_base = c.value([&] {
+      if (auto b = r.optional("base_state")) return b->vector<StateVec>(mdx, mdx_name);
+      return StateVec(StateVec::Zero(mdx));
+    });
+  } else {
+    for (const char* key : {"goal", "cov"}) c.check([&] { (void)r.required(key); });
+  }
+  const auto gx_parsed = c.value([&] { return parse_axis(r.required("x"), limits); });
+  const auto gy_parsed = c.value([&] { return parse_axis(r.required("y"), limits); });
+  const auto parsed_components = c.value([&] {
+    if (auto f = r.optional("components")) return f->boolean();
+    return false;
+  });
+  if (!parsed_model || !parsed_goal) c.finish();  // the objectives need both
 
+  const Model& model = *parsed_model;
+  const detail::GoalWire& goal = *parsed_goal;
+  const int dx = model.state_dim();
   std::vector<std::string> names;
   std::vector<Objective> objectives;
-  const json default_objectives = json::array({"EFE1", "EFER", "EFE2", "EFEU"});
-  const auto fo = r.optional("objectives");
-  const Field objs = fo ? *fo : Field(default_objectives, "/objectives");
-  std::set<std::string> seen;
-  for (const Field& o : objs.elements(1, 16, "objectives")) {
-    std::string name;
-    Objective obj;
-    if (o.value().is_string()) {
-      name = o.string();
-      const auto sh = detail::shorthand_objective(name, dx);
-      if (!sh) {
-        o.fail(codes::kUnknownValue, "unknown objective '" + name +
-                                         "'; expected one of EFE1, EFE2, EFER, EFEU, or an "
-                                         "objective object with a 'name'");
-      }
-      obj = *sh;
-    } else {
-      o.expect_object();
-      // {"name", ...objective fields}: the objective without its name.
-      json rest = o.value();
-      if (auto n = o.optional("name")) {
-        name = n->string(100);
-        rest.erase("name");
-      } else if (auto a = o.optional("agent"); a && a->value().is_string()) {
-        name = a->string(100);
+  c.check([&] {
+    const json default_objectives = json::array({"EFE1", "EFER", "EFE2", "EFEU"});
+    const auto fo = r.optional("objectives");
+    const Field objs = fo ? *fo : Field(default_objectives, "/objectives");
+    std::set<std::string> seen;
+    for (const Field& o : objs.elements(1, 16, "objectives")) {
+      std::string name;
+      Objective obj;
+      if (o.value().is_string()) {
+        name = o.string();
+        const auto sh = detail::shorthand_objective(name, dx);
+        if (!sh) {
+          o.fail(codes::kUnknownValue, "unknown objective '" + name +
+                                           "'; expected one of EFE1, EFE2, EFER, EFEU, or an "
+                                           "objective object with a 'name'");
+        }
+        obj = *sh;
       } else {
-        detail::reject(codes::kMissingField, "an objective object needs a 'name'",
-                       o.path_to("name"));
+        o.expect_object();
+        // {"name", ...objective fields}: the objective without its name.
+        json rest = o.value();
+        if (auto n = o.optional("name")) {
+          name = n->string(100);
+          rest.erase("name");
+        } else if (auto a = o.optional("agent"); a && a->value().is_string()) {
+          name = a->string(100);
+        } else {
+          detail::reject(codes::kMissingField, "an objective object needs a 'name'",
+                         o.path_to("name"));
+        }
+        obj = detail::parse_objective(Field(rest, o.path()), model,
+                                      goal.state ? &*goal.state : nullptr);
       }
-      obj = detail::parse_objective(Field(rest, o.path()), model,
-                                    goal.state ? &*goal.state : nullptr);
+      if (obj.kind == Objective::Kind::kMpc) {
+        o.fail(codes::kInvalidValue,
+               "MPC has no risk or ambiguity to map; the landscape takes EFE objectives");
+      }
+      if (!seen.insert(name).second) {
+        o.fail(codes::kDuplicateValue, "objective name '" + name + "' appears more than once");
+      }
+      names.push_back(name);
+      objectives.push_back(obj);
     }
-    if (obj.kind == Objective::Kind::kMpc) {
-      o.fail(codes::kInvalidValue,
-             "MPC has no risk or ambiguity to map; the landscape takes EFE objectives");
-    }
-    if (!seen.insert(name).second) {
-      o.fail(codes::kDuplicateValue, "objective name '" + name + "' appears more than once");
-    }
-    names.push_back(name);
-    objectives.push_back(obj);
-  }
+  });
+  c.finish();
+  const StateMat& cov = *parsed_cov;
+  const StateVec& base = *parsed_base;
+  const GridAxis& gx = *gx_parsed;
+  const GridAxis& gy = *gy_parsed;
+  const bool components = *parsed_components;
 
   Landscape ls;
   if (const Status st = compute_landscape(model, goal.goal, cov, base, gx, gy, objectives, ls);

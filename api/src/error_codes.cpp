@@ -34,7 +34,7 @@ const std::vector<ErrorCode>& error_codes() {
       {"unsupported_transfer_encoding", 501, "a Transfer-Encoding other than chunked"},
       // 422: JSON that breaks the contract; `path` points at the field.
       {"missing_field", 422, "a required field is absent"},
-      {"unknown_field", 422, "a field the contract does not have"},
+      {"unknown_field", 422, "a field (or query parameter) the contract does not have"},
       {"duplicate_field", 422, "a key (or query parameter) given twice"},
       {"conflicting_fields", 422, "fields that exclude each other are both given"},
       {"wrong_type", 422, "a value of the wrong JSON type (null included)"},

@@ -73,6 +73,8 @@ std::optional<Field> Field::optional(std::string_view key) const {
 
 void Field::allow_only(const std::vector<std::string_view>& allowed, std::string_view what) const {
   expect_object();
+  // Every unknown field, in order (the first is the error's own).
+  std::vector<ErrorDetail> unknown;
   for (auto it = j_->begin(); it != j_->end(); ++it) {
     bool known = false;
     for (const auto& a : allowed) {
@@ -87,11 +89,14 @@ void Field::allow_only(const std::vector<std::string_view>& allowed, std::string
         if (!list.empty()) list += ", ";
         list += a;
       }
-      reject(codes::kUnknownField,
-             "unknown field '" + it.key() + "' in " + std::string(what) + "; allowed: " + list,
-             path_to(it.key()));
+      unknown.push_back(
+          {codes::kUnknownField,
+           "unknown field '" + it.key() + "' in " + std::string(what) + "; allowed: " + list,
+           path_to(it.key())});
+      if (unknown.size() == kMaxErrorDetails) break;
     }
   }
+  if (!unknown.empty()) throw ApiError(422, std::move(unknown));
 }
 
 void Field::allow_only(std::initializer_list<std::string_view> allowed,
@@ -237,6 +242,19 @@ std::string Field::string(std::size_t max_length) const {
     fail(codes::kOutOfRange, "at most " + std::to_string(max_length) + " bytes");
   }
   return s;
+}
+
+void Collector::keep(const ApiError& e) {
+  for (ErrorDetail& d : e.details()) {
+    if (problems_.size() >= kMaxErrorDetails) return;
+    bool seen = false;
+    for (const ErrorDetail& p : problems_) seen = seen || p.path == d.path;
+    if (!seen) problems_.push_back(std::move(d));
+  }
+}
+
+void Collector::finish() const {
+  if (!problems_.empty()) throw ApiError(422, problems_);
 }
 
 }  // namespace efeplan::api::detail

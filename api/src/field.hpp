@@ -176,4 +176,47 @@ class Field {
   std::string path_;
 };
 
+// Validation that goes on after a mistake: the independent parts of a
+// request (each top-level field; those that need the model only when the
+// model is valid) are checked one after another, each in check() or
+// value(), and every 422 they throw is kept. finish() then throws one
+// ApiError whose code, message and path are the first mistake's (the one
+// validation that stops at the first mistake would report) and whose
+// details are all of them, at most kMaxErrorDetails. A mistake at a path
+// already reported (a consequence, such as the same missing field found
+// twice) is not repeated. Errors other than 422 pass through at once.
+class Collector {
+ public:
+  // Runs f; false (and its mistakes kept) when it throws a 422.
+  template <typename F>
+  bool check(F&& f) {
+    try {
+      std::forward<F>(f)();
+      return true;
+    } catch (const ApiError& e) {
+      if (e.status() != 422) throw;
+      keep(e);
+      return false;
+    }
+  }
+  // f's value, or nullopt (and its mistakes kept) when it throws a 422.
+  template <typename F>
+  auto value(F&& f) -> std::optional<decltype(std::forward<F>(f)())> {
+    try {
+      return std::forward<F>(f)();
+    } catch (const ApiError& e) {
+      if (e.status() != 422) throw;
+      keep(e);
+      return std::nullopt;
+    }
+  }
+  [[nodiscard]] bool failed() const { return !problems_.empty(); }
+  // Throws the kept mistakes as one ApiError, if there is one.
+  void finish() const;
+
+ private:
+  void keep(const ApiError& e);
+  std::vector<ErrorDetail> problems_;
+};
+
 }  // namespace efeplan::api::detail

@@ -476,6 +476,9 @@ json run_list_to_json(const std::vector<RunRecord>& runs, int limit, int offset,
   j["limit"] = limit;
   j["offset"] = offset;
   j["total"] = total;
+  // Paged as the trajectories are: where the next page starts, or null.
+  const long long next = static_cast<long long>(offset) + static_cast<long long>(runs.size());
+  j["next_offset"] = !runs.empty() && next < total ? json(next) : json(nullptr);
   return j;
 }
 

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "efeplan/server/http.hpp"
+#include "efeplan/server/query.hpp"
 
 namespace efeplan::server {
 
@@ -112,29 +113,6 @@ bool etag_matches(std::string_view header, std::string_view etag) {
     if (item == etag) return true;
   }
   return false;
-}
-
-// ?name=N as an integer in [lo, hi], or `fallback` when absent.
-int int_param(const Request& req, const char* name, int fallback, int lo, int hi) {
-  if (!req.has_param(name)) return fallback;
-  if (req.get_param_value_count(name) > 1) {
-    throw ApiError(422, "duplicate_field",
-                   std::string("query parameter '") + name + "' is given more than once");
-  }
-  const std::string v = req.get_param_value(name);
-  long long n = 0;
-  const char* end = v.data() + v.size();
-  auto [p, ec] = std::from_chars(v.data(), end, n);
-  if (v.empty() || ec != std::errc() || p != end) {
-    throw ApiError(422, "not_an_integer",
-                   std::string("query parameter '") + name + "' must be an integer");
-  }
-  if (n < lo || n > hi) {
-    throw ApiError(422, "out_of_range",
-                   std::string("query parameter '") + name + "' must be in [" + std::to_string(lo) +
-                       ", " + std::to_string(hi) + "]");
-  }
-  return static_cast<int>(n);
 }
 
 double ms_since(std::chrono::steady_clock::time_point t0) {
@@ -434,24 +412,29 @@ void Routes::metrics_text(Response& res) const {
 
 // ---------------------------------------------------------------- the table
 
+const std::vector<std::string_view> kNoQuery{};
+const std::vector<std::string_view> kListRunsQuery{"status", "name", "limit", "offset"};
+const std::vector<std::string_view> kTrajectoriesQuery{"agent", "rep", "limit", "offset"};
+
 const std::vector<Route>& route_table() {
   static const std::vector<Route> table = {
-      {"GET", "/healthz", false, Auth::kOpen, &Routes::health},
-      {"GET", "/metrics", false, Auth::kOpen, &Routes::metrics},
-      {"GET", "/v1/version", false, Auth::kKey, &Routes::version},
-      {"GET", "/v1/openapi.json", false, Auth::kKey, &Routes::openapi},
-      {"POST", "/v1/filter", true, Auth::kKey, &Routes::filter},
-      {"POST", "/v1/efe", true, Auth::kKey, &Routes::efe},
-      {"POST", "/v1/plan", true, Auth::kKey, &Routes::plan},
-      {"POST", "/v1/landscape", true, Auth::kKey, &Routes::landscape},
-      {"POST", "/v1/runs", true, Auth::kKey, &Routes::submit_run},
-      {"GET", "/v1/runs", false, Auth::kKey, &Routes::list_runs},
-      {"GET", "/v1/runs/{id}", false, Auth::kKey, &Routes::get_run},
-      {"DELETE", "/v1/runs/{id}", false, Auth::kKey, &Routes::delete_run},
-      {"GET", "/v1/runs/{id}/trajectories", false, Auth::kKey, &Routes::trajectories},
+      {"GET", "/healthz", false, Auth::kOpen, &Routes::health, nullptr},
+      {"GET", "/metrics", false, Auth::kOpen, &Routes::metrics, nullptr},
+      {"GET", "/v1/version", false, Auth::kKey, &Routes::version, &kNoQuery},
+      {"GET", "/v1/openapi.json", false, Auth::kKey, &Routes::openapi, &kNoQuery},
+      {"POST", "/v1/filter", true, Auth::kKey, &Routes::filter, &kNoQuery},
+      {"POST", "/v1/efe", true, Auth::kKey, &Routes::efe, &kNoQuery},
+      {"POST", "/v1/plan", true, Auth::kKey, &Routes::plan, &kNoQuery},
+      {"POST", "/v1/landscape", true, Auth::kKey, &Routes::landscape, &kNoQuery},
+      {"POST", "/v1/runs", true, Auth::kKey, &Routes::submit_run, &kNoQuery},
+      {"GET", "/v1/runs", false, Auth::kKey, &Routes::list_runs, &kListRunsQuery},
+      {"GET", "/v1/runs/{id}", false, Auth::kKey, &Routes::get_run, &kNoQuery},
+      {"DELETE", "/v1/runs/{id}", false, Auth::kKey, &Routes::delete_run, &kNoQuery},
+      {"GET", "/v1/runs/{id}/trajectories", false, Auth::kKey, &Routes::trajectories,
+       &kTrajectoriesQuery},
       // The dashboard's page; its other files go through the static route
       // registered after the table (the same handler).
-      {"GET", "/", false, Auth::kOpen, &Routes::dashboard},
+      {"GET", "/", false, Auth::kOpen, &Routes::dashboard, nullptr},
   };
   return table;
 }
@@ -513,6 +496,9 @@ void Routes::dispatch(const Route& route, const Request& req, Response& res,
     throw ApiError(401, "unauthorized",
                    "this server needs 'Authorization: Bearer <key>' on /v1/ requests");
   }
+  // A route without query parameters refuses any; those with some check
+  // them in their handler (Query), where every mistake is reported at once.
+  if (route.query != nullptr && route.query->empty()) Query(req, *route.query).finish();
   std::vector<std::string> params;
   params.reserve(req.matches.size());
   for (std::size_t i = 1; i < req.matches.size(); ++i) params.push_back(req.matches[i].str());
@@ -566,10 +552,16 @@ void Routes::submit_run(const Request&, Response& res, const std::string& body,
 
 void Routes::list_runs(const Request& req, Response& res, const std::string&,
                        const Params&) const {
-  // Paging as the OpenAPI document states it: limit 1..100, default 20.
-  const int limit = int_param(req, "limit", 20, 1, 100);
-  const int offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
-  send_json(res, 200, runs_.list(limit, offset));
+  // Filtered and paged as the OpenAPI document states it: limit 1..100,
+  // default 20; next_offset is where the next page starts.
+  Query q(req, kListRunsQuery);
+  RunFilter filter;
+  filter.status = q.choice("status", {"queued", "running", "done", "failed", "cancelled"});
+  filter.name = q.text("name", 200);
+  const int limit = q.integer("limit", 20, 1, 100);
+  const int offset = q.integer("offset", 0, 0, std::numeric_limits<int>::max());
+  q.finish();
+  send_json(res, 200, runs_.list(filter, limit, offset));
 }
 
 void Routes::get_run(const Request&, Response& res, const std::string&,
@@ -585,21 +577,17 @@ void Routes::delete_run(const Request&, Response& res, const std::string&,
 
 void Routes::trajectories(const Request& req, Response& res, const std::string&,
                           const Params& params) const {
+  Query q(req, kTrajectoriesQuery);
   TrialFilter filter;
-  if (req.has_param("agent")) {
-    const std::string agent = req.get_param_value("agent");
-    if (agent.empty() || agent.size() > 128) {
-      throw ApiError(422, "invalid_value", "query parameter 'agent' must name an agent");
-    }
-    filter.agent_name = agent;
-  }
-  if (req.has_param("rep")) {
-    filter.rep = int_param(req, "rep", 0, 0, std::numeric_limits<int>::max());
+  filter.agent_name = q.text("agent", 128);
+  if (const auto rep = q.integer("rep", 0, std::numeric_limits<int>::max())) {
+    filter.rep = static_cast<int>(*rep);
   }
   // Paged (api.hpp): a default and a largest page, and a byte bound.
-  filter.limit = int_param(req, "limit", api::kTrajectoryPageDefault, 1, api::kTrajectoryPageMax);
-  filter.offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
+  filter.limit = q.integer("limit", api::kTrajectoryPageDefault, 1, api::kTrajectoryPageMax);
+  filter.offset = q.integer("offset", 0, 0, std::numeric_limits<int>::max());
   filter.max_bytes = api::kTrajectoryPageBytes;
+  q.finish();
   res.status = 200;
   res.set_content(runs_.trajectories(params.at(0), filter), "application/json");
 }

@@ -255,12 +255,15 @@ api::json RunService::get(const std::string& id) const {
   return j;
 }
 
-api::json RunService::list(int limit, int offset) const {
-  const auto rows = store_.list_runs(limit, offset);
+api::json RunService::list(int limit, int offset) const { return list(RunFilter{}, limit, offset); }
+
+api::json RunService::list(const RunFilter& filter, int limit, int offset) const {
+  const auto rows = store_.list_runs(filter, limit, offset);
   std::vector<api::RunRecord> wire;
   wire.reserve(rows.size());
   for (const RunRecord& r : rows) wire.push_back(to_wire(r, false));
-  api::json j = api::run_list_to_json(wire, limit, offset, static_cast<int>(store_.count_runs()));
+  api::json j =
+      api::run_list_to_json(wire, limit, offset, static_cast<int>(store_.count_runs(filter)));
   auto& runs = j["runs"];
   for (std::size_t i = 0; i < rows.size() && i < runs.size(); ++i) {
     add_details(runs[i], rows[i]);

@@ -642,7 +642,30 @@ std::optional<RunRecord> Store::get_run(const std::string& id) const {
   return read_run(s);
 }
 
+// ?1 the status or NULL, ?2 the name or NULL: the WHERE clause that
+// list_runs() and count_runs() share (a literal, spliced into theirs: the
+// statement cache is keyed by the SQL text's address).
+template <typename Statement>
+void bind_run_filter(Statement& s, const RunFilter& filter) {
+  if (filter.status) {
+    s.bind(1, *filter.status);
+  } else {
+    s.bind_null(1);
+  }
+  if (filter.name) {
+    s.bind(2, *filter.name);
+  } else {
+    s.bind_null(2);
+  }
+}
+
+#define EFEPLAN_RUN_FILTER_WHERE " WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR name = ?2) "
+
 std::vector<RunRecord> Store::list_runs(int limit, int offset) const {
+  return list_runs(RunFilter{}, limit, offset);
+}
+
+std::vector<RunRecord> Store::list_runs(const RunFilter& filter, int limit, int offset) const {
   auto c = reader();
   // The listing leaves out the summary (NULL) and keeps of the config only
   // the agents' names and the repetitions: {"agents": [...], "repetitions"}.
@@ -652,19 +675,24 @@ std::vector<RunRecord> Store::list_runs(int limit, int offset) const {
       "FROM json_each(runs.config, '$.agents') AS a), "
       "'repetitions', json_extract(runs.config, '$.repetitions')), "
       "config_hash, NULL, reason, message, "
-      "created_at, started_at, finished_at, updated_at FROM runs "
-      "ORDER BY seq DESC LIMIT ?1 OFFSET ?2");
-  s.bind(1, limit).bind(2, offset);
+      "created_at, started_at, finished_at, updated_at FROM runs" EFEPLAN_RUN_FILTER_WHERE
+      "ORDER BY seq DESC LIMIT ?3 OFFSET ?4");
+  bind_run_filter(s, filter);
+  s.bind(3, limit).bind(4, offset);
   std::vector<RunRecord> out;
   while (s.step()) out.push_back(read_run(s));
   return out;
 }
 
-int64_t Store::count_runs() const {
+int64_t Store::count_runs() const { return count_runs(RunFilter{}); }
+
+int64_t Store::count_runs(const RunFilter& filter) const {
   auto c = reader();
-  auto s = c->prepare("SELECT COUNT(*) FROM runs");
+  auto s = c->prepare("SELECT COUNT(*) FROM runs" EFEPLAN_RUN_FILTER_WHERE);
+  bind_run_filter(s, filter);
   return s.step() ? s.i64(0) : 0;
 }
+#undef EFEPLAN_RUN_FILTER_WHERE
 
 std::vector<RunRecord> Store::queued_runs() const {
   auto c = reader();

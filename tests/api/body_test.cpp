@@ -151,9 +151,33 @@ TEST(Dump, DeepResponsesAreWalkedWithoutRecursion) {
 TEST(ApiErrorJson, HasCodeMessageAndPath) {
   const ApiError e(422, "not_symmetric", "bad R", "/model/sensor/R");
   EXPECT_EQ(dump(e.to_json()),
-            R"({"error":{"code":"not_symmetric","message":"bad R","path":"/model/sensor/R"}})");
+            R"({"error":{"code":"not_symmetric","details":[{"code":"not_symmetric",)"
+            R"("message":"bad R","path":"/model/sensor/R"}],"message":"bad R",)"
+            R"("path":"/model/sensor/R"}})");
   const ApiError p(400, "invalid_json", "no");
   EXPECT_EQ(dump(p.to_json()), R"({"error":{"code":"invalid_json","message":"no"}})");
+}
+
+// Several mistakes: the first is the error's code, message and path, all
+// are details, at most kMaxErrorDetails of them.
+TEST(ApiErrorJson, DetailsListEveryMistakeUpToTheCap) {
+  using efeplan::api::ErrorDetail;
+  using efeplan::api::kMaxErrorDetails;
+  const ApiError two(
+      422, std::vector<ErrorDetail>{{"unknown_field", "a", "/x"}, {"missing_field", "b", ""}});
+  EXPECT_EQ(dump(two.to_json()),
+            R"({"error":{"code":"unknown_field","details":[{"code":"unknown_field",)"
+            R"("message":"a","path":"/x"},{"code":"missing_field","message":"b"}],)"
+            R"("message":"a","path":"/x"}})");
+  std::vector<ErrorDetail> many;
+  for (std::size_t i = 0; i < kMaxErrorDetails + 5; ++i) {
+    many.push_back({"out_of_range", "m" + std::to_string(i), "/a/" + std::to_string(i)});
+  }
+  const ApiError capped(422, many);
+  const auto details = capped.to_json()["error"]["details"];
+  ASSERT_EQ(details.size(), kMaxErrorDetails);
+  EXPECT_EQ(details.back()["path"], "/a/" + std::to_string(kMaxErrorDetails - 1));
+  EXPECT_EQ(capped.path(), "/a/0");
 }
 
 }  // namespace

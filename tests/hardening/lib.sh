@@ -87,12 +87,14 @@ hd_probe() {
 # hd_probe_steady URL SECONDS RATE OUT [curl args...]: RATE requests a second
 # for SECONDS from one curl process on one kept-alive connection (a client
 # that stays connected, as a robot's planner does), each line "status ms" in
-# OUT. The URL gets a "?probe=N" query that the server ignores. Bounded: it
+# OUT. The URL gets a "#probe=N" fragment (curl's URL globbing numbers the
+# requests; the fragment is never sent, and /v1/ routes refuse query
+# parameters they do not declare). Bounded: it
 # stops after SECONDS * RATE requests.
 hd_probe_steady() {
   local url="$1" seconds="$2" rate="$3" out="$4"
   shift 4
   "${hd_client[@]}" curl -s -o /dev/null --max-time 10 --rate "$rate/s" \
-    -w '%{http_code} %{time_total}\n' "$@" "$url?probe=[1-$(( seconds * rate ))]" |
+    -w '%{http_code} %{time_total}\n' "$@" "$url#probe=[1-$(( seconds * rate ))]" |
     awk '{printf "%s %.3f\n", $1, $2 * 1000}' >"$out" || true
 }

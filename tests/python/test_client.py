@@ -1,5 +1,7 @@
 """The Python client (clients/python) against the real efeplan-server."""
 
+import http.client
+import json
 import math
 import socket
 import time
@@ -119,6 +121,25 @@ class ComputeTest(unittest.TestCase):
         self.assertEqual(m["x"], out["x"][best[1]])
         self.assertEqual(m["y"], out["y"][best[2]])
 
+    def test_an_agents_name_is_an_objective_everywhere(self):
+        as_object = self.api.plan(data.paper_plan(), objective={"agent": "EFE2"},
+                                  response={"steps": False})
+        as_name = self.api.plan(data.paper_plan(), objective="EFE2", response={"steps": False})
+        self.assertEqual(as_name, as_object | {"solver": as_name["solver"]})
+        self.assertEqual(as_name["controls"], as_object["controls"])
+        efe_req = {k: data.paper_plan()[k] for k in ("model", "belief", "goal")}
+        a = self.api.efe(efe_req, objective="EFER", controls=as_name["controls"])
+        b = self.api.efe(efe_req, objective={"agent": "EFER"}, controls=as_name["controls"])
+        self.assertEqual(a, b)
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.plan(data.paper_plan(), objective=2)
+        self.assertEqual((cm.exception.code, cm.exception.path), ("wrong_type", "/objective"))
+        for form in ('"EFE2"', '{"agent"', '{"approximation"'):
+            self.assertIn(form, cm.exception.message)
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.plan(data.paper_plan(), objective="EFE9")
+        self.assertEqual((cm.exception.code, cm.exception.path), ("unknown_value", "/objective"))
+
     @unittest.skipUnless(efeplan.HAVE_NUMPY, "numpy is not installed")
     def test_arrays(self):
         import numpy as np
@@ -171,6 +192,56 @@ class ErrorTest(unittest.TestCase):
         with self.assertRaises(efeplan.ValidationError) as cm:
             self.api.plan(req)
         self.assertEqual(cm.exception.path, "/belief/cov/1/1")
+
+    def test_every_independent_mistake_of_a_body_in_one_answer(self):
+        req = data.paper_plan()
+        req["colour"] = "red"                       # unknown field
+        req["belief"]["cov"][1][1] = "x"            # wrong type deep in the belief
+        req["objective"] = {"agent": "EFE9"}        # unknown agent
+        req["horizon"] = 0                          # out of range
+        req["response"] = {"steps": 1}              # wrong type
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.plan(req)
+        e = cm.exception
+        self.assertEqual([d.path for d in e.details],
+                         ["/colour", "/belief/cov/1/1", "/objective/agent", "/response/steps",
+                          "/horizon"])
+        self.assertEqual([d.code for d in e.details],
+                         ["unknown_field", "wrong_type", "unknown_value", "wrong_type",
+                          "out_of_range"])
+        self.assertEqual((e.code, e.path), ("unknown_field", "/colour"))
+        # Each mistake alone is answered with the same code and path.
+        for d in e.details:
+            one = data.paper_plan()
+            if d.path == "/colour":
+                one["colour"] = "red"
+            elif d.path == "/belief/cov/1/1":
+                one["belief"]["cov"][1][1] = "x"
+            elif d.path == "/objective/agent":
+                one["objective"] = {"agent": "EFE9"}
+            elif d.path == "/horizon":
+                one["horizon"] = 0
+            else:
+                one["response"] = {"steps": 1}
+            with self.assertRaises(efeplan.ValidationError) as single:
+                self.api.plan(one)
+            self.assertEqual((single.exception.code, single.exception.path), (d.code, d.path))
+            self.assertEqual(len(single.exception.details), 1)
+
+    def test_fields_that_need_the_model_wait_for_a_valid_model(self):
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.plan(model={"dynamics": {}}, horizon=0, colour=1, x=2)
+        paths = [d.path for d in cm.exception.details]
+        self.assertEqual(paths[:2], ["/colour", "/x"])
+        self.assertIn("/belief", paths)  # looked for, not checked against the model
+        self.assertIn("/goal", paths)
+        self.assertIn("/objective", paths)
+        self.assertTrue(any(p.startswith("/model/") for p in paths), paths)
+
+    def test_details_are_capped(self):
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.filter({"f%d" % i: i for i in range(30)})
+        self.assertEqual(len(cm.exception.details), 20)
 
     def test_not_found(self):
         with self.assertRaises(efeplan.NotFound) as cm:
@@ -248,6 +319,71 @@ class RunTest(unittest.TestCase):
             self.api.get_run(ids[0])
         with self.assertRaises(efeplan.NotFound):
             self.api.delete_run(ids[0])
+
+
+class QueryTest(unittest.TestCase):
+    """Query parameters are validated like body fields, and the list
+    routes filter for real."""
+
+    def setUp(self):
+        self.api = Client(SERVER.url)
+        self.addCleanup(self.api.close)
+
+    def test_runs_filtered_by_status_and_name(self):
+        done = [self.api.run(data.small_run(name="filter-me", repetitions=1, steps=1),
+                             timeout=60)["id"] for _ in range(2)]
+        other = self.api.run(data.small_run(name="filter-other", repetitions=1, steps=1),
+                             timeout=60)["id"]
+        mine = [r["id"] for r in self.api.iter_runs(name="filter-me", page_size=1)]
+        self.assertEqual(mine, done[::-1])  # newest first
+        page = self.api.list_runs(name="filter-me", limit=1)
+        self.assertEqual((page["total"], page["next_offset"]), (2, 1))
+        self.assertIsNone(self.api.list_runs(name="filter-me", limit=1, offset=1)["next_offset"])
+        # By status: exactly the runs of the unfiltered listing that have it.
+        all_runs = list(self.api.iter_runs(page_size=3))
+        for status in ("done", "cancelled", "queued"):
+            listed = list(self.api.iter_runs(status=status, page_size=2))
+            self.assertEqual({r["status"] for r in listed} - {status}, set())
+            self.assertEqual(sorted(r["id"] for r in listed),
+                             sorted(r["id"] for r in all_runs if r["status"] == status))
+        both = self.api.list_runs(status="done", name="filter-other")
+        self.assertEqual([r["id"] for r in both["runs"]], [other])
+        self.assertEqual(self.api.list_runs(status="failed", name="filter-other")["runs"], [])
+
+    def test_unknown_parameter_is_refused_with_its_name(self):
+        for path in ("/v1/runs", "/v1/version", "/v1/runs/abc"):
+            r = self.api.request("GET", path, query={"colour": "red"})
+            self.assertEqual(r.status, 422, path)
+            err = r.json()["error"]
+            self.assertEqual((err["code"], err["path"]), ("unknown_field", "?colour"), path)
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api._call("POST", "/v1/plan", query={"probe": 1}, body=data.paper_plan())
+        self.assertEqual(cm.exception.path, "?probe")
+
+    def test_every_mistake_of_a_query_in_one_answer(self):
+        r = self.api.request("GET", "/v1/runs", query={"status": "finished", "limit": "0",
+                                                       "offset": "x", "colour": "red"})
+        self.assertEqual(r.status, 422)
+        err = r.json()["error"]
+        got = sorted((d["path"], d["code"]) for d in err["details"])
+        self.assertEqual(got, [("?colour", "unknown_field"), ("?limit", "out_of_range"),
+                               ("?offset", "not_an_integer"), ("?status", "unknown_value")])
+        self.assertEqual((err["code"], err["path"]),
+                         (err["details"][0]["code"], err["details"][0]["path"]))
+        self.assertIn("queued, running, done, failed, cancelled",
+                      [d for d in err["details"] if d["path"] == "?status"][0]["message"])
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.trajectories("abc", rep=-1, limit=201)
+        self.assertEqual(sorted(d.path for d in cm.exception.details), ["?limit", "?rep"])
+
+    def test_repeated_parameter(self):
+        conn = http.client.HTTPConnection("127.0.0.1", SERVER.port, timeout=10)
+        self.addCleanup(conn.close)
+        conn.request("GET", "/v1/runs?limit=1&limit=2")
+        r = conn.getresponse()
+        self.assertEqual(r.status, 422)
+        err = json.loads(r.read())["error"]
+        self.assertEqual((err["code"], err["path"]), ("duplicate_field", "?limit"))
 
 
 class ReconnectTest(unittest.TestCase):

@@ -63,6 +63,7 @@ class OpenApiRequestsTest(unittest.TestCase):
                    ut={"alpha": 0.5}, steps=[{"control": u, "observation": y}])
         plan = api.plan(data.paper_plan(), initial_controls=[[0, 0]] * 5,
                         response={"steps": True, "gradient": True})
+        api.plan(data.paper_plan(), objective="EFE1", response={"steps": False})
         efe_req = {k: data.paper_plan()[k] for k in ("model", "belief", "goal", "objective")}
         api.efe(efe_req, controls=plan["controls"], response={"steps": False})
         api.landscape(model=data.PAPER_MODEL, goal=data.PAPER_GOAL,
@@ -73,7 +74,8 @@ class OpenApiRequestsTest(unittest.TestCase):
         run = api.run(data.small_run(repetitions=2, steps=2), timeout=120)
         api.run(name="explicit agent", preset="kouw2024", repetitions=1, seed=3,
                 lost_threshold=0.4, scenario={"steps": 2, "warm_start": "shift"},
-                agents=[{"name": "mine", "objective": {"agent": "EFE2"}, "filter": "ET2"}],
+                agents=[{"name": "mine", "objective": {"agent": "EFE2"}, "filter": "ET2"},
+                        {"name": "named", "objective": "EFER"}, "EFE1"],
                 timeout=120)
         api.list_runs(limit=5, offset=0)
         api.list_runs(status="done", name="explicit agent", limit=1, offset=1)

@@ -8,6 +8,7 @@
 #include <set>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "efeplan/api/api.hpp"
 #include "efeplan/server/front_door.hpp"
@@ -62,6 +63,30 @@ TEST(RouteTable, EveryRouteIsInTheOpenApiDocumentAndViceVersa) {
     }
   }
   EXPECT_EQ(operations, route_table().size());
+}
+
+// The query parameters a route takes are those the document declares for
+// its operation, in the same order; every /v1/ route declares its list
+// (an empty one refuses any parameter).
+TEST(RouteTable, QueryParametersAreTheDocumentsOwn) {
+  const json doc = efeplan::api::openapi_document(efeplan::api::Limits{});
+  for (const Route& r : route_table()) {
+    const std::string pattern = r.pattern;
+    const bool v1 = pattern.rfind("/v1/", 0) == 0;
+    EXPECT_EQ(r.query != nullptr, v1) << r.method << " " << pattern;
+    if (r.query == nullptr) continue;
+    std::vector<std::string> documented;
+    for (const char* level : {"", "op"}) {
+      const json& item = doc["paths"][pattern];
+      const json& holder = std::string(level).empty() ? item : item[lower(r.method)];
+      for (const json& p : holder.value("parameters", json::array())) {
+        if (p.contains("in") && p["in"] == "query")
+          documented.push_back(p["name"].get<std::string>());
+      }
+    }
+    const std::vector<std::string> declared(r.query->begin(), r.query->end());
+    EXPECT_EQ(declared, documented) << r.method << " " << pattern;
+  }
 }
 
 TEST(RouteTable, AdmissionCountsExactlyTheComputeRoutes) {

@@ -34,6 +34,19 @@ struct Limits {
   unsigned long long max_run_values = 50'000'000ULL;
 };
 
+// One mistake of a request: a code of the error table, a message, and where
+// it is: a JSON pointer into the body ("/belief/cov/1/1"), "?name" for a
+// query parameter, or "" for the request as a whole.
+struct ErrorDetail {
+  std::string code;
+  std::string message;
+  std::string path;
+};
+
+// The most mistakes one answer lists in error.details (the OpenAPI
+// document's Error schema states it).
+inline constexpr std::size_t kMaxErrorDetails = 20;
+
 class ApiError : public std::runtime_error {
  public:
   ApiError(int status, std::string code, std::string message, std::string path = "")
@@ -41,16 +54,25 @@ class ApiError : public std::runtime_error {
         status_(status),
         code_(std::move(code)),
         path_(std::move(path)) {}
+  // Several independent mistakes in one answer: code, message and path are
+  // the first one's; details() has them all (at most kMaxErrorDetails;
+  // `problems` must not be empty).
+  ApiError(int status, std::vector<ErrorDetail> problems);
   [[nodiscard]] int status() const { return status_; }
   [[nodiscard]] const std::string& code() const { return code_; }
   [[nodiscard]] const std::string& path() const { return path_; }
-  // {"error": {"code", "message", "path"?}}
+  // Every mistake reported, the first being (code, message, path); one
+  // entry for an error made with the first constructor.
+  [[nodiscard]] std::vector<ErrorDetail> details() const;
+  // {"error": {"code", "message", "path"?, "details"?}}; details (each
+  // {"code", "message", "path"?}) on every 422 answer.
   [[nodiscard]] json to_json() const;
 
  private:
   int status_;
   std::string code_;
   std::string path_;
+  std::vector<ErrorDetail> details_;  // empty: just this one
 };
 
 // Body text -> JSON object. 400 when it is not JSON or not an object, or
@@ -143,7 +165,8 @@ struct RunRecord {
   std::string error;  // why it failed ("interrupted", ...); empty if none
 };
 json run_to_json(const RunRecord& run);
-// {"runs": [...], "limit", "offset", "total"}; configs are left out of lists.
+// {"runs": [...], "limit", "offset", "total", "next_offset"}; configs are
+// left out of lists; next_offset is null on the last page.
 json run_list_to_json(const std::vector<RunRecord>& runs, int limit, int offset, int total);
 // One entry of GET /v1/runs/{id}/trajectories: {"agent", "rep", ...trial}
 // where trial is trial_to_json(...) (as stored).

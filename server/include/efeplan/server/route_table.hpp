@@ -1,7 +1,7 @@
 // The one table of the server's API routes: method, path pattern (the
 // OpenAPI document's path template), whether it is a compute request (held
 // to --max-inflight by the front door), whether it needs the API key, and
-// its handler. Registration, the 405 Allow header, admission
+// its handler, and the query parameters it takes. Registration, the 405 Allow header, admission
 // (is_compute_request), the access log's and /metrics' route label, and the
 // tests that hold the table and the OpenAPI document to each other all read
 // it. The dashboard's files (GET outside /v1/) are served by the static
@@ -37,7 +37,19 @@ struct Route {
   // call; empty for GET), and the parameters "{name}" matched, in order.
   void (Routes::*handler)(const httplib::Request& req, httplib::Response& res,
                           const std::string& body, const std::vector<std::string>& params) const;
+  // The query parameters the route takes (the OpenAPI document's "in:
+  // query" parameters, in its order); any other is refused with 422
+  // unknown_field, its path "?name" (query.hpp). nullptr: any query is
+  // accepted and ignored (the service routes and the dashboard's files,
+  // whose URLs carry cache-busting parameters).
+  const std::vector<std::string_view>* query;
 };
+
+// The query parameters of the list routes: a filter, then the paging that
+// every list shares (limit, offset; the answer's next_offset).
+extern const std::vector<std::string_view> kNoQuery;
+extern const std::vector<std::string_view> kListRunsQuery;
+extern const std::vector<std::string_view> kTrajectoriesQuery;
 
 // Every API route, in registration order.
 const std::vector<Route>& route_table();

@@ -55,8 +55,9 @@ class RunService {
 
   // GET /v1/runs/{id}; throws 404.
   [[nodiscard]] api::json get(const std::string& id) const;
-  // GET /v1/runs, newest first.
+  // GET /v1/runs, newest first: the runs `filter` selects, one page.
   [[nodiscard]] api::json list(int limit, int offset) const;
+  [[nodiscard]] api::json list(const RunFilter& filter, int limit, int offset) const;
   // GET /v1/runs/{id}/trajectories; throws 404.
   // The JSON text (api::trajectories_text): one page, spliced from the
   // stored trials.

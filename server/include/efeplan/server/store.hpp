@@ -118,6 +118,13 @@ struct TrialFilter {
   std::size_t max_bytes = 0;
 };
 
+// Which runs a listing selects: those with this status and/or this exact
+// name (absent: any).
+struct RunFilter {
+  std::optional<std::string> status;
+  std::optional<std::string> name;
+};
+
 class Store {
  public:
   struct Options {
@@ -163,6 +170,10 @@ class Store {
   // Newest first. The records carry no config and summary (use get_run).
   [[nodiscard]] std::vector<RunRecord> list_runs(int limit, int offset) const;
   [[nodiscard]] int64_t count_runs() const;
+  // The runs `filter` selects, newest first, and how many there are.
+  [[nodiscard]] std::vector<RunRecord> list_runs(const RunFilter& filter, int limit,
+                                                 int offset) const;
+  [[nodiscard]] int64_t count_runs(const RunFilter& filter) const;
   // Queued runs, oldest first, with their config (for resuming after a restart).
   [[nodiscard]] std::vector<RunRecord> queued_runs() const;
   [[nodiscard]] std::map<std::string, int64_t> count_by_status() const;
