@@ -393,7 +393,20 @@ std::optional<Objective> shorthand_objective(std::string_view name, int dx) {
 }
 
 Objective parse_objective(const Field& f, const Model& model, const StateVec* goal_state) {
-  f.expect_object();
+  // One vocabulary: an agent's name stands for {"agent": name} wherever an
+  // objective is taken (plan, efe, a run's agents, the landscape).
+  if (f.value().is_string()) {
+    (void)f.choice<std::string>(
+        {{"EFE1", ""}, {"EFE2", ""}, {"EFER", ""}, {"EFEU", ""}, {"MPC", ""}}, "agent");
+    const json as_object = {{"agent", f.value()}};
+    return parse_objective(Field(as_object, f.path()), model, goal_state);
+  }
+  if (!f.value().is_object()) {
+    f.fail(codes::kWrongType,
+           "expected an objective: an agent's name (\"EFE2\"), {\"agent\": \"EFE2\", ...} or "
+           "{\"approximation\": \"ET2\", ...}; got " +
+               type_name(f.value()));
+  }
   const int dx = model.state_dim();
   Objective o;
   if (!f.one_of("approximation", "agent")) {
