@@ -79,8 +79,12 @@ class PgStore final : public Store, public TrialLeases {
   int mark_interrupted(const std::string& message) override;
 
   [[nodiscard]] std::optional<RunRecord> get_run(const std::string& id) const override;
-  [[nodiscard]] std::vector<RunRecord> list_runs(int limit, int offset) const override;
-  [[nodiscard]] int64_t count_runs() const override;
+  using Store::count_runs;
+  using Store::list_runs;
+  // Newest first, the runs `filter` selects (see Store::list_runs).
+  [[nodiscard]] std::vector<RunRecord> list_runs(const RunFilter& filter, int limit,
+                                                 int offset) const override;
+  [[nodiscard]] int64_t count_runs(const RunFilter& filter) const override;
   [[nodiscard]] std::vector<RunRecord> queued_runs() const override;
   [[nodiscard]] std::map<std::string, int64_t> count_by_status() const override;
   [[nodiscard]] std::vector<TrialRecord> trials(const std::string& id,
