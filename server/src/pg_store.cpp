@@ -494,8 +494,23 @@ std::optional<RunRecord> PgStore::get_run(const std::string& id) const {
   });
 }
 
-std::vector<RunRecord> PgStore::list_runs(int limit, int offset) const {
+// The status ($1) and name ($2, BYTEA as stored) of a run filter, NULL for
+// any: the WHERE clause list_runs() and count_runs() share.
+#define EFEPLAN_PG_RUN_FILTER_WHERE \
+  " WHERE ($1::text IS NULL OR status = $1) AND ($2::bytea IS NULL OR name = $2) "
+
+namespace {
+std::vector<Param> run_filter_params(const RunFilter& filter) {
+  return {filter.status ? text(*filter.status) : null_param(),
+          filter.name ? bytes(*filter.name) : null_param()};
+}
+}  // namespace
+
+std::vector<RunRecord> PgStore::list_runs(const RunFilter& filter, int limit, int offset) const {
   return transact([&](PgConnection& c) {
+    std::vector<Param> params = run_filter_params(filter);
+    params.push_back(limit < 0 ? null_param() : num(limit));
+    params.push_back(num(offset));
     // As SQLite's: the config reduced to {"agents": [names], "repetitions"}.
     PgResult r = run(
         c,
@@ -507,8 +522,8 @@ std::vector<RunRecord> PgStore::list_runs(int limit, int offset) const {
         "ELSE '[]'::jsonb END) WITH ORDINALITY AS e(a, ord)), '') || '],\"repetitions\":' || "
         "COALESCE((config::jsonb->'repetitions')::text, 'null') || '}', "
         "config_hash, summary, reason, message, created_at, started_at, finished_at, updated_at "
-        "FROM runs ORDER BY seq DESC LIMIT $1 OFFSET $2",
-        {limit < 0 ? null_param() : num(limit), num(offset)});
+        "FROM runs" EFEPLAN_PG_RUN_FILTER_WHERE "ORDER BY seq DESC LIMIT $3 OFFSET $4",
+        params);
     std::vector<RunRecord> out;
     out.reserve(static_cast<std::size_t>(r.rows()));
     for (int i = 0; i < r.rows(); ++i) out.push_back(read_run(r, i));
@@ -516,9 +531,14 @@ std::vector<RunRecord> PgStore::list_runs(int limit, int offset) const {
   });
 }
 
-int64_t PgStore::count_runs() const {
-  return transact([](PgConnection& c) { return run(c, "SELECT COUNT(*) FROM runs").i64(0, 0); });
+int64_t PgStore::count_runs(const RunFilter& filter) const {
+  return transact([&](PgConnection& c) {
+    return run(c, "SELECT COUNT(*) FROM runs" EFEPLAN_PG_RUN_FILTER_WHERE,
+               run_filter_params(filter))
+        .i64(0, 0);
+  });
 }
+#undef EFEPLAN_PG_RUN_FILTER_WHERE
 
 std::vector<RunRecord> PgStore::queued_runs() const {
   static const std::string sql =

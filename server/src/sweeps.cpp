@@ -6,6 +6,7 @@
 #include <map>
 #include <mutex>
 #include <random>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -52,8 +53,16 @@ std::vector<Axis> parse_grid(const json& grid, const json& config) {
     }
     Axis axis;
     axis.path = g["path"].get<std::string>();
+    // The deprecated scenario field name (RunScenario.initial_belief) is the
+    // normalised config's "belief".
+    std::string target = axis.path;
+    if (const std::string_view old = "/scenario/initial_belief";
+        target.compare(0, old.size(), old) == 0 &&
+        (target.size() == old.size() || target[old.size()] == '/')) {
+      target = "/scenario/belief" + target.substr(old.size());
+    }
     try {
-      axis.pointer = json::json_pointer(axis.path);
+      axis.pointer = json::json_pointer(target);
     } catch (const json::exception&) {
       throw unprocessable("invalid_value", "'" + axis.path + "' is not a JSON pointer",
                           at + "/path");
@@ -66,7 +75,7 @@ std::vector<Axis> parse_grid(const json& grid, const json& config) {
                           at + "/path");
     }
     for (const Axis& other : axes) {
-      if (other.path == axis.path) {
+      if (other.pointer == axis.pointer) {
         throw unprocessable("duplicate_value", "the path '" + axis.path + "' is swept twice",
                             at + "/path");
       }
@@ -108,27 +117,45 @@ std::string SweepService::new_id() {
 
 json SweepService::submit(const json& request) {
   if (!request.is_object()) throw unprocessable("wrong_type", "the body must be an object", "");
+  // Every independent mistake of the top level and of the base run in one
+  // answer (error.details), as the other requests have them.
+  std::vector<api::ErrorDetail> problems;
   for (const auto& [key, v] : request.items()) {
     (void)v;
     if (key != "name" && key != "base" && key != "grid") {
-      throw unprocessable("unknown_field", "unknown field '" + key + "'", "/" + key);
+      problems.push_back({"unknown_field",
+                          "unknown field '" + key + "' in a sweep request; allowed: name, base, grid",
+                          "/" + key});
     }
   }
   std::string name = "sweep";
   if (request.contains("name")) {
-    if (!request["name"].is_string() || request["name"].get<std::string>().size() > 200) {
-      throw unprocessable("wrong_type", "'name' must be a string of at most 200 bytes", "/name");
+    if (!request["name"].is_string()) {
+      problems.push_back({"wrong_type", "'name' must be a string", "/name"});
+    } else if (request["name"].get<std::string>().size() > 200) {
+      problems.push_back({"out_of_range", "'name' must have at most 200 bytes", "/name"});
+    } else {
+      name = request["name"].get<std::string>();
     }
-    name = request["name"].get<std::string>();
   }
-  if (!request.contains("base")) throw unprocessable("missing_field", "missing 'base'", "/base");
-  if (!request.contains("grid")) throw unprocessable("missing_field", "missing 'grid'", "/grid");
   api::RunSpec base;
-  try {
-    base = api::parse_run(request["base"], options_.limits);
-  } catch (const ApiError& e) {
-    throw ApiError(e.status(), e.code(), e.what(), "/base" + e.path());
+  if (!request.contains("base")) {
+    problems.push_back({"missing_field", "missing required field 'base' (a run request)", "/base"});
+  } else {
+    try {
+      base = api::parse_run(request["base"], options_.limits);
+    } catch (const ApiError& e) {
+      if (e.status() != 422) throw ApiError(e.status(), e.code(), e.what(), "/base" + e.path());
+      for (api::ErrorDetail d : e.details()) {
+        d.path = "/base" + d.path;
+        problems.push_back(std::move(d));
+      }
+    }
   }
+  if (!request.contains("grid")) {
+    problems.push_back({"missing_field", "missing required field 'grid'", "/grid"});
+  }
+  if (!problems.empty()) throw ApiError(422, std::move(problems));
   const std::vector<Axis> axes = parse_grid(request["grid"], base.config);
   // Points, bounded before anything is multiplied out.
   unsigned long long points = 1;
@@ -165,7 +192,7 @@ json SweepService::submit(const json& request) {
       // The value of the axis whose path leads to the fault, else the grid.
       std::string at = "/grid";
       for (std::size_t k = 0; k < axes.size(); ++k) {
-        if (e.path().rfind(axes[k].path, 0) == 0) {
+        if (e.path().rfind(axes[k].pointer.to_string(), 0) == 0) {
           at = "/grid/" + std::to_string(k) + "/values/" + std::to_string(idx[k]);
         }
       }
@@ -271,7 +298,8 @@ json SweepService::get(const std::string& id) const {
 
 json SweepService::list(int limit, int offset) const {
   json items = json::array();
-  for (const auto& s : store_.list_sweeps(limit, offset)) {
+  const auto rows = store_.list_sweeps(limit, offset);
+  for (const auto& s : rows) {
     json item = json::object();
     item["id"] = s.id;
     item["name"] = s.name;
@@ -284,7 +312,12 @@ json SweepService::list(int limit, int offset) const {
   out["sweeps"] = std::move(items);
   out["limit"] = limit;
   out["offset"] = offset;
-  out["total"] = store_.count_sweeps();
+  const int64_t total = store_.count_sweeps();
+  out["total"] = total;
+  // Paged as the runs and the trajectories are: where the next page
+  // starts, or null on the last one.
+  const int64_t next = static_cast<int64_t>(offset) + static_cast<int64_t>(rows.size());
+  out["next_offset"] = !rows.empty() && next < total ? json(next) : json(nullptr);
   return out;
 }
 

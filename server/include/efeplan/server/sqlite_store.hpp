@@ -86,9 +86,12 @@ class SqliteStore final : public Store {
   int mark_interrupted(const std::string& message) override;
 
   [[nodiscard]] std::optional<RunRecord> get_run(const std::string& id) const override;
-  // Newest first. The records carry no config and summary (use get_run).
-  [[nodiscard]] std::vector<RunRecord> list_runs(int limit, int offset) const override;
-  [[nodiscard]] int64_t count_runs() const override;
+  using Store::count_runs;
+  using Store::list_runs;
+  // Newest first, the runs `filter` selects (see Store::list_runs).
+  [[nodiscard]] std::vector<RunRecord> list_runs(const RunFilter& filter, int limit,
+                                                 int offset) const override;
+  [[nodiscard]] int64_t count_runs(const RunFilter& filter) const override;
   // Queued runs, oldest first, with their config (for resuming after a restart).
   [[nodiscard]] std::vector<RunRecord> queued_runs() const override;
   [[nodiscard]] std::map<std::string, int64_t> count_by_status() const override;
