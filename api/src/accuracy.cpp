@@ -1,5 +1,6 @@
 // POST /v1/moments and GET /v1/capabilities.
 #include <chrono>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
@@ -36,65 +37,90 @@ json capabilities() { return detail::capabilities(); }
 json moments(const json& request, const Limits& limits) {
   const auto t0 = std::chrono::steady_clock::now();
   const Field r(request, "");
-  std::vector<std::string_view> allowed = {"model", "belief", "approximations", "reference"};
+  detail::Collector c;  // every independent mistake, in the order of the checks
   const auto keys = detail::rule_param_keys();
-  for (const std::string& k : keys) allowed.emplace_back(k);
-  r.allow_only(allowed, "a moments request");
-  const Model model = detail::parse_model(r.required("model"));
-  const Gaussian belief = detail::parse_belief(r.required("belief"), model);
+  c.check([&] {
+    std::vector<std::string_view> allowed = {"model", "belief", "approximations", "reference"};
+    for (const std::string& k : keys) allowed.emplace_back(k);
+    r.allow_only(allowed, "a moments request");
+  });
+  // The belief and the rules' parameter blocks need the model.
+  const auto parsed_model = c.value([&] { return detail::parse_model(r.required("model")); });
+  std::optional<Gaussian> parsed_belief;
+  if (parsed_model) {
+    parsed_belief =
+        c.value([&] { return detail::parse_belief(r.required("belief"), *parsed_model); });
+  } else {
+    c.check([&] { (void)r.required("belief"); });
+  }
 
   std::vector<Approximation> approx;
-  if (auto fa = r.optional("approximations")) {
-    std::set<std::string> seen;
-    for (const Field& e : fa->elements(1, approximation_types().size(), "approximations")) {
-      const Approximation a = detail::parse_approximation(e);
-      if (!seen.insert(std::string(a.name())).second) {
-        e.fail(codes::kDuplicateValue,
-               "approximation '" + std::string(a.name()) + "' is listed twice");
+  const bool approx_ok = c.check([&] {
+    if (auto fa = r.optional("approximations")) {
+      std::set<std::string> seen;
+      for (const Field& e : fa->elements(1, approximation_types().size(), "approximations")) {
+        const Approximation a = detail::parse_approximation(e);
+        if (!seen.insert(std::string(a.name())).second) {
+          e.fail(codes::kDuplicateValue,
+                 "approximation '" + std::string(a.name()) + "' is listed twice");
+        }
+        approx.push_back(a);
       }
-      approx.push_back(a);
+    } else {
+      for (const ApproximationType* t : approximation_types()) approx.emplace_back(t->name);
     }
-  } else {
-    for (const ApproximationType* t : approximation_types()) approx.emplace_back(t->name);
-  }
+  });
   // Each rule's parameters: its block if given, else its defaults.
   std::vector<UtParams> params;
-  for (const Approximation& a : approx) {
-    const ApproximationType& t = *a.type();
-    if (!t.params_key.empty() && r.has(t.params_key)) {
-      params.push_back(detail::parse_rule_params(r.required(t.params_key), a, model));
-    } else {
-      UtParams p;
-      if (const Status st = t.rule->validate(p, model.sensor, model.state_dim()); !st.ok()) {
-        detail::core_failure(st, "/approximations", t.name + " with its default parameters");
-      }
-      params.push_back(p);
+  if (parsed_model && approx_ok) {
+    const Model& m = *parsed_model;
+    for (const Approximation& a : approx) {
+      const ApproximationType& t = *a.type();
+      const auto p = c.value([&] {
+        if (!t.params_key.empty() && r.has(t.params_key)) {
+          return detail::parse_rule_params(r.required(t.params_key), a, m);
+        }
+        UtParams d;
+        if (const Status st = t.rule->validate(d, m.sensor, m.state_dim()); !st.ok()) {
+          detail::core_failure(st, "/approximations", t.name + " with its default parameters");
+        }
+        return d;
+      });
+      params.push_back(p ? *p : UtParams{});
     }
-  }
-  for (const std::string& k : keys) {
-    bool used = false;
-    for (const Approximation& a : approx) used = used || a.type()->params_key == k;
-    if (!used && r.has(k)) {
-      detail::reject(codes::kUnknownField,
-                     "'" + k + "' applies to an approximation that is not listed",
-                     r.path_to(k));
+    for (const std::string& k : keys) {
+      bool used = false;
+      for (const Approximation& a : approx) used = used || a.type()->params_key == k;
+      if (!used && r.has(k)) {
+        c.check([&] {
+          detail::reject(codes::kUnknownField,
+                         "'" + k + "' applies to an approximation that is not listed",
+                         r.path_to(k));
+        });
+      }
     }
   }
 
   long long samples = std::min(kDefaultSamples, limits.max_moment_samples);
   uint64_t seed = 1;
-  if (auto fr = r.optional("reference")) {
-    fr->allow_only({"samples", "seed"}, "reference");
-    if (auto fs = fr->optional("samples")) {
-      if (fs->value().is_number() && fs->value().get<double>() > static_cast<double>(limits.max_moment_samples)) {
-        fs->fail(codes::kLimitExceeded, "samples exceed this server's limit of " +
-                                            std::to_string(limits.max_moment_samples) +
-                                            " (--max-moment-samples)");
+  c.check([&] {
+    if (auto fr = r.optional("reference")) {
+      fr->allow_only({"samples", "seed"}, "reference");
+      if (auto fs = fr->optional("samples")) {
+        if (fs->value().is_number() &&
+            fs->value().get<double>() > static_cast<double>(limits.max_moment_samples)) {
+          fs->fail(codes::kLimitExceeded, "samples exceed this server's limit of " +
+                                              std::to_string(limits.max_moment_samples) +
+                                              " (--max-moment-samples)");
+        }
+        samples = fs->integer(100, limits.max_moment_samples);
       }
-      samples = fs->integer(100, limits.max_moment_samples);
+      if (auto fs = fr->optional("seed")) seed = fs->unsigned64();
     }
-    if (auto fs = fr->optional("seed")) seed = fs->unsigned64();
-  }
+  });
+  c.finish();
+  const Model& model = *parsed_model;
+  const Gaussian& belief = *parsed_belief;
 
   ReferenceMoments ref;
   if (const Status st = reference_moments(model.sensor, model.R, belief, samples, seed, ref);

@@ -72,7 +72,16 @@ std::optional<Field> Field::optional(std::string_view key) const {
 }
 
 void Field::allow_only(const std::vector<std::string_view>& allowed, std::string_view what) const {
-  expect_object();
+  if (!j_->is_object()) {
+    // A wrong form names the accepted one.
+    std::string list;
+    for (const auto& a : allowed) {
+      if (!list.empty()) list += ", ";
+      list += a;
+    }
+    fail(codes::kWrongType, "expected " + std::string(what) + ": an object with the fields " +
+                                list + "; got " + type_name(*j_));
+  }
   // Every unknown field, in order (the first is the error's own).
   std::vector<ErrorDetail> unknown;
   for (auto it = j_->begin(); it != j_->end(); ++it) {

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <initializer_list>
 #include <limits>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
@@ -39,7 +40,7 @@ json scenario_json(const Scenario& s) {
   j["model"] = s.model;
   if (s.true_model) j["true_model"] = *s.true_model;
   j["initial_state"] = s.initial_state;
-  j["initial_belief"] = s.initial_belief;
+  j["belief"] = s.initial_belief;
   j["goal"] = s.goal;
   j["goal_position"] = s.goal_position;
   j["steps"] = s.steps;
@@ -134,7 +135,13 @@ Agent parse_agent(const Field& f, const std::string& preset, const Model& model,
     const std::string name = detail::choose(f, detail::agent_names(), "agent");
     return shorthand_agent(name, preset, model, goal, f);
   }
-  f.expect_object();
+  if (!f.value().is_object()) {
+    std::string names;
+    for (const std::string& an : detail::agent_names()) names += (names.empty() ? "" : ", ") + an;
+    f.fail(codes::kWrongType, "expected an agent: a name (" + names +
+                                  ") or {\"name\", \"objective\", \"filter\"}; got " +
+                                  detail::type_name(f.value()));
+  }
   std::vector<std::string_view> allowed = {"name", "objective", "filter"};
   std::vector<std::string> filter_keys;
   for (const std::string& k : detail::rule_param_keys()) filter_keys.push_back("filter_" + k);
@@ -246,110 +253,188 @@ RunCost run_cost(const RunSpec& spec) {
 
 RunSpec parse_run(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"name", "preset", "scenario", "agents", "repetitions", "seed", "lost_threshold"},
-               "a run request");
+  // Every independent mistake (each top-level field; each scenario field
+  // once the scenario's model is valid; the agents once its goal is too).
+  detail::Collector c;
+  c.check([&] {
+    r.allow_only({"name", "preset", "scenario", "agents", "repetitions", "seed", "lost_threshold"},
+                 "a run request");
+  });
   std::string preset;
   Scenario base;
   bool have_base = false;
-  if (auto p = r.optional("preset")) {
-    preset = p->choice<std::string>({{"kouw2024", "kouw2024"}, {"mpc_example", "mpc_example"}},
-                                    "preset");
-    base = preset == "kouw2024" ? presets::kouw2024() : presets::mpc_example();
-    have_base = true;
-  }
+  const bool preset_ok = c.check([&] {
+    if (auto p = r.optional("preset")) {
+      preset = p->choice<std::string>({{"kouw2024", "kouw2024"}, {"mpc_example", "mpc_example"}},
+                                      "preset");
+      base = preset == "kouw2024" ? presets::kouw2024() : presets::mpc_example();
+      have_base = true;
+    }
+  });
 
   // The preset's scenario in wire form, with the request's fields over it.
   json merged = have_base ? scenario_json(base) : json::object();
-  if (auto s = r.optional("scenario")) {
-    s->allow_only({"model", "true_model", "initial_state", "initial_belief", "goal",
-                   "goal_position", "steps", "horizon", "control_bounds", "solver", "warm_start",
-                   "constraints"},
-                  "scenario");
-    // A new goal without a goal position: the position follows the new goal,
-    // not the preset's.
-    if (s->value().contains("goal") && !s->value().contains("goal_position")) {
-      merged.erase("goal_position");
-    }
-    for (auto it = s->value().begin(); it != s->value().end(); ++it) {
-      if (it.key() == "model" && it.value().is_object() && merged.contains("model")) {
-        json& m = merged["model"];
-        for (auto mt = it.value().begin(); mt != it.value().end(); ++mt) m[mt.key()] = mt.value();
-      } else {
-        merged[it.key()] = it.value();
+  const bool merged_ok = preset_ok && c.check([&] {
+    if (auto s = r.optional("scenario")) {
+      s->allow_only({"model", "true_model", "initial_state", "belief", "initial_belief", "goal",
+                     "goal_position", "steps", "horizon", "control_bounds", "solver",
+                     "warm_start", "constraints"},
+                    "scenario");
+      // "initial_belief" is the deprecated name of "belief" (v1 keeps it).
+      if (s->has("belief") && s->has("initial_belief")) {
+        detail::reject(codes::kConflictingFields,
+                       "'initial_belief' is the deprecated name of 'belief'; give only 'belief'",
+                       s->path_to("initial_belief"));
       }
+      // A new goal without a goal position: the position follows the new
+      // goal, not the preset's.
+      if (s->value().contains("goal") && !s->value().contains("goal_position")) {
+        merged.erase("goal_position");
+      }
+      for (auto it = s->value().begin(); it != s->value().end(); ++it) {
+        if (it.key() == "model" && it.value().is_object() && merged.contains("model")) {
+          json& m = merged["model"];
+          for (auto mt = it.value().begin(); mt != it.value().end(); ++mt) {
+            m[mt.key()] = mt.value();
+          }
+        } else {
+          // The request's belief replaces the preset's under either name.
+          if (it.key() == "initial_belief") merged.erase("belief");
+          if (it.key() == "belief") merged.erase("initial_belief");
+          merged[it.key()] = it.value();
+        }
+      }
+    } else if (!have_base) {
+      detail::reject(codes::kMissingField,
+                     "missing required field 'scenario' (or give a 'preset')", "/scenario");
     }
-  } else if (!have_base) {
-    detail::reject(codes::kMissingField, "missing required field 'scenario' (or give a 'preset')",
-                   "/scenario");
-  }
+  });
 
   const Field sc(merged, "/scenario");
   Scenario scen;
-  scen.model = detail::parse_model(sc.required("model"));
-  const int dx = scen.model.state_dim();
-  if (auto t = sc.optional("true_model")) {
-    scen.true_model = detail::parse_model(*t);
-    check_same_dims(*scen.true_model, scen.model, *t);
+  std::optional<detail::GoalWire> goal;
+  // The scenario's fields, each on its own once its model is valid.
+  std::optional<Model> model;
+  if (merged_ok) model = c.value([&] { return detail::parse_model(sc.required("model")); });
+  bool scenario_ok = model.has_value();
+  const auto keep = [&](bool ok) { scenario_ok = scenario_ok && ok; };
+  if (model) {
+    scen.model = *model;
+    const int dx = scen.model.state_dim();
+    keep(c.check([&] {
+      if (auto t = sc.optional("true_model")) {
+        scen.true_model = detail::parse_model(*t);
+        check_same_dims(*scen.true_model, scen.model, *t);
+      }
+    }));
+    keep(c.check([&] {
+      scen.initial_state =
+          sc.required("initial_state").vector<StateVec>(dx, "D_x = " + std::to_string(dx));
+    }));
+    // The belief under its name, or its deprecated one (errors point at the
+    // field as given).
+    keep(c.check([&] {
+      scen.initial_belief = detail::parse_belief(
+          sc.has("initial_belief") && !sc.has("belief") ? sc.required("initial_belief")
+                                                        : sc.required("belief"),
+          scen.model);
+    }));
+    goal = c.value([&] { return detail::parse_goal(sc.required("goal"), scen.model); });
+    keep(goal.has_value());
+    if (goal) {
+      scen.goal = goal->goal;
+      keep(c.check([&] { scen.goal_position = goal_position(sc, *goal, scen.model); }));
+    }
+    keep(c.check([&] {
+      scen.steps = 30;
+      if (auto st = sc.optional("steps")) {
+        scen.steps = st->limited(1, limits.max_steps, "--max-steps");
+      }
+    }));
+    keep(c.check([&] { scen.plan = detail::parse_plan_options(sc, scen.model, limits); }));
+    keep(c.check([&] {
+      if (auto k = sc.optional("constraints")) {
+        scen.plan.keep_out = detail::parse_constraints(*k, scen.model);
+      }
+    }));
+    keep(c.check([&] {
+      scen.warm_start = WarmStart::kZeros;
+      if (auto w = sc.optional("warm_start")) {
+        scen.warm_start = w->choice<WarmStart>(
+            {{"zeros", WarmStart::kZeros}, {"shift", WarmStart::kShift}}, "warm start");
+      }
+    }));
   }
-  scen.initial_state =
-      sc.required("initial_state").vector<StateVec>(dx, "D_x = " + std::to_string(dx));
-  scen.initial_belief = detail::parse_belief(sc.required("initial_belief"), scen.model);
-  const detail::GoalWire goal = detail::parse_goal(sc.required("goal"), scen.model);
-  scen.goal = goal.goal;
-  scen.goal_position = goal_position(sc, goal, scen.model);
-  scen.steps = 30;
-  if (auto st = sc.optional("steps")) scen.steps = st->limited(1, limits.max_steps, "--max-steps");
-  scen.plan = detail::parse_plan_options(sc, scen.model, limits);
-  if (auto c = sc.optional("constraints")) {
-    scen.plan.keep_out = detail::parse_constraints(*c, scen.model);
-  }
-  scen.warm_start = WarmStart::kZeros;
-  if (auto w = sc.optional("warm_start")) {
-    scen.warm_start = w->choice<WarmStart>(
-        {{"zeros", WarmStart::kZeros}, {"shift", WarmStart::kShift}}, "warm start");
-  }
-  scen.lost_threshold = have_base ? base.lost_threshold : 0.5;
-  if (auto l = r.optional("lost_threshold")) scen.lost_threshold = l->positive();
-  if (const Status st = scen.validate(); !st.ok()) {
-    detail::core_failure(st, "/scenario", "invalid scenario");
+  keep(c.check([&] {
+    scen.lost_threshold = have_base ? base.lost_threshold : 0.5;
+    if (auto l = r.optional("lost_threshold")) scen.lost_threshold = l->positive();
+  }));
+  if (scenario_ok) {
+    keep(c.check([&] {
+      if (const Status st = scen.validate(); !st.ok()) {
+        detail::core_failure(st, "/scenario", "invalid scenario");
+      }
+    }));
   }
 
+  // The agents need the scenario's model and goal.
   std::vector<Agent> agents;
-  if (auto fa = r.optional("agents")) {
-    for (const Field& a : fa->elements(1, kMaxAgents, "agents")) {
-      agents.push_back(parse_agent(a, preset, scen.model, goal));
-    }
-  } else if (preset == "kouw2024") {
-    for (const char* n : {"EFE1", "EFE2", "EFER"}) {
-      agents.push_back(shorthand_agent(n, preset, scen.model, goal, r));
-    }
-  } else if (preset == "mpc_example") {
-    agents.push_back(shorthand_agent("MPC", preset, scen.model, goal, r));
-  } else {
-    detail::reject(codes::kMissingField, "missing required field 'agents'", "/agents");
-  }
-  {
-    std::set<std::string> names;
-    for (std::size_t i = 0; i < agents.size(); ++i) {
-      if (!names.insert(agents[i].name).second) {
-        detail::reject(codes::kDuplicateValue,
-                       "agent name '" + agents[i].name + "' appears more than once",
-                       "/agents/" + std::to_string(i));
+  if (model && goal) {
+    c.check([&] {
+      if (auto fa = r.optional("agents")) {
+        std::vector<Field> elements = fa->elements(1, kMaxAgents, "agents");
+        // Each agent on its own.
+        std::vector<std::optional<Agent>> parsed;
+        for (const Field& a : elements) {
+          parsed.push_back(c.value([&] { return parse_agent(a, preset, scen.model, *goal); }));
+        }
+        for (auto& a : parsed) {
+          if (a) agents.push_back(std::move(*a));
+        }
+        if (agents.size() != parsed.size()) return;
+        std::set<std::string> names;
+        for (std::size_t i = 0; i < agents.size(); ++i) {
+          if (!names.insert(agents[i].name).second) {
+            detail::reject(codes::kDuplicateValue,
+                           "agent name '" + agents[i].name + "' appears more than once",
+                           "/agents/" + std::to_string(i));
+          }
+        }
+      } else if (preset == "kouw2024") {
+        for (const char* n : {"EFE1", "EFE2", "EFER"}) {
+          agents.push_back(shorthand_agent(n, preset, scen.model, *goal, r));
+        }
+      } else if (preset == "mpc_example") {
+        agents.push_back(shorthand_agent("MPC", preset, scen.model, *goal, r));
+      } else {
+        detail::reject(codes::kMissingField, "missing required field 'agents'", "/agents");
       }
-    }
+    });
+  } else {
+    // Without a preset the agents are required all the same.
+    c.check([&] {
+      if (!r.has("preset")) (void)r.required("agents");
+    });
   }
 
   RunSpec spec;
+  spec.repetitions = std::min(kDefaultRepetitions, limits.max_repetitions);
+  c.check([&] {
+    if (auto n = r.optional("repetitions")) {
+      spec.repetitions = n->limited(1, limits.max_repetitions, "--max-repetitions");
+    }
+  });
+  spec.seed = 1;
+  c.check([&] {
+    if (auto s = r.optional("seed")) spec.seed = s->unsigned64();
+  });
+  spec.name = preset.empty() ? "run" : preset;
+  c.check([&] {
+    if (auto n = r.optional("name")) spec.name = n->string(200);
+  });
+  c.finish();
   spec.scenario = std::move(scen);
   spec.agents = std::move(agents);
-  spec.repetitions = std::min(kDefaultRepetitions, limits.max_repetitions);
-  if (auto n = r.optional("repetitions")) {
-    spec.repetitions = n->limited(1, limits.max_repetitions, "--max-repetitions");
-  }
-  spec.seed = 1;
-  if (auto s = r.optional("seed")) spec.seed = s->unsigned64();
-  spec.name = preset.empty() ? "run" : preset;
-  if (auto n = r.optional("name")) spec.name = n->string(200);
 
   const RunCost cost = run_cost(spec);
   const std::string shape =

@@ -174,7 +174,11 @@ void core_failure(const Status& s, const std::string& path, std::string_view wha
 }
 
 LinearDynamics parse_dynamics(const Field& f) {
-  f.expect_object();
+  if (!f.value().is_object()) {
+    f.fail(codes::kWrongType,
+           "expected dynamics: {\"A\", \"B\", \"Q\"} or a preset {\"preset\", \"dt\", "
+           "\"sigma\"}; got " + type_name(f.value()));
+  }
   LinearDynamics d;
   if (f.has("preset")) {
     f.allow_only({"preset", "dt", "sigma"}, "a dynamics preset");
@@ -233,6 +237,11 @@ Gaussian parse_belief(const Field& f, const Model& model) {
 }
 
 GoalWire parse_goal(const Field& f, const Model& model) {
+  if (!f.value().is_object()) {
+    f.fail(codes::kWrongType,
+           "expected a goal: {\"mean\", \"cov\"} (over the observation) or {\"state\", "
+           "\"cov\"} (the observation of a state); got " + type_name(f.value()));
+  }
   f.allow_only({"mean", "state", "cov"}, "goal");
   const int dx = model.state_dim(), dy = model.obs_dim();
   GoalWire out;

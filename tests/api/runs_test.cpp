@@ -61,7 +61,7 @@ TEST(Runs, ConfigIsNormalisedIdempotentAndHashed) {
        {"name", "preset", "scenario", "agents", "repetitions", "seed", "lost_threshold"}) {
     EXPECT_TRUE(c.contains(k)) << k;
   }
-  for (const char* k : {"model", "initial_state", "initial_belief", "goal", "steps", "horizon",
+  for (const char* k : {"model", "initial_state", "belief", "goal", "steps", "horizon",
                         "control_bounds", "solver", "warm_start"}) {
     EXPECT_TRUE(c["scenario"].contains(k)) << k;
   }
