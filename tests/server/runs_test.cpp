@@ -5,6 +5,7 @@
 #include <sqlite3.h>
 
 #include <chrono>
+#include <set>
 
 #include "efeplan/simulation.hpp"
 #include "harness.hpp"
@@ -312,6 +313,110 @@ TEST_F(Runs, FullQueueAnswers503AndDeleteRemovesAQueuedRun) {
   EXPECT_EQ(r->status, 204);
   EXPECT_EQ(wait_for(*server_, q2, {"done", "failed"})["status"], "done");
   EXPECT_EQ(get_json(*server_, "/v1/runs")["total"], 1);
+}
+
+}  // namespace
+}  // namespace efeplan::test
+
+namespace efeplan::test {
+namespace {
+
+// The lists filter and page alike (limit, offset, next_offset), query
+// parameters are validated like body fields, and a sweep's mistakes come in
+// one answer, its base run's paths under /base.
+TEST(RunLists, FilterAndPageAlikeAndSweepsReportEveryMistake) {
+  TempDir dir;
+  auto server = std::make_unique<ServerProcess>(
+      dir.path(), std::vector<std::string>{"--db", (dir.path() / "runs.db").string(), "--web-root",
+                                           (dir.path() / "web").string(), "--workers", "1",
+                                           "--queue-size", "16"});
+  server->start();
+  auto c = server->client();
+  const auto unprocessable = [&](const std::string& path) {
+    auto r = c.Get(path.c_str());
+    EXPECT_TRUE(r);
+    if (!r) return json();
+    EXPECT_EQ(r->status, 422) << path << ": " << r->body;
+    return body_json(r)["error"];
+  };
+  // Every mistake of a query, each at its parameter.
+  json e = unprocessable("/v1/runs?status=finished&limit=0&colour=red");
+  ASSERT_EQ(e["details"].size(), 3U) << e.dump();
+  EXPECT_EQ(e["path"], "?colour");  // the first one found: the undeclared parameter
+  std::set<std::string> paths;
+  for (const json& d : e["details"]) paths.insert(d["path"].get<std::string>());
+  EXPECT_EQ(paths, (std::set<std::string>{"?colour", "?status", "?limit"}));
+  EXPECT_EQ(unprocessable("/v1/sweeps?offset=-1")["path"], "?offset");
+  EXPECT_EQ(unprocessable("/v1/sweeps?status=done")["code"], "unknown_field");
+  EXPECT_EQ(unprocessable("/v1/version?x=1")["path"], "?x");
+
+  // A sweep with mistakes at the top level and in its base run: all of them.
+  json bad = json::object();
+  bad["name"] = std::string(201, 'n');
+  bad["colour"] = 1;
+  bad["base"] = run_request(0, 1, {"EFE1", "EFE9"});
+  auto r = c.Post("/v1/sweeps", api::dump(bad), "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 422) << r->body;
+  e = body_json(r)["error"];
+  std::vector<std::string> got;
+  for (const json& d : e["details"]) got.push_back(d["path"].get<std::string>());
+  EXPECT_EQ(got, (std::vector<std::string>{"/colour", "/name", "/base/agents/1",
+                                           "/base/repetitions", "/grid"}))
+      << e.dump();
+  EXPECT_EQ(e["path"], "/colour");
+  EXPECT_NE(e["message"].get<std::string>().find("allowed: name, base, grid"), std::string::npos);
+
+  // Two sweeps over the deprecated and the current name of the belief's
+  // path: the same field of the same config.
+  json sweep = json::object();
+  sweep["base"] = run_request(1, 1, {"EFE1"});
+  sweep["grid"] = json::parse(
+      R"([{"path": "/scenario/initial_belief/cov/0/0", "values": [0.25, 0.5]}])");
+  r = c.Post("/v1/sweeps", api::dump(sweep), "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 202) << r->body;
+  const std::string first = body_json(r)["id"].get<std::string>();
+  sweep["grid"][0]["path"] = "/scenario/belief/cov/0/0";
+  sweep["grid"][0]["values"] = json::array({0.75});
+  r = c.Post("/v1/sweeps", api::dump(sweep), "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 202) << r->body;
+  const json one = get_json(*server, "/v1/sweeps/" + first);
+  ASSERT_EQ(one["points"].size(), 2U) << one.dump();
+  const json run0 = get_run(*server, one["points"][0]["run"].get<std::string>());
+  EXPECT_EQ(run0["config"]["scenario"]["belief"]["cov"][0][0], 0.25) << run0.dump();
+  EXPECT_FALSE(run0["config"]["scenario"].contains("initial_belief"));
+  // Both sweeps swept the same path twice in one grid: refused.
+  sweep["grid"] = json::parse(R"([{"path": "/scenario/initial_belief/cov/0/0", "values": [1]},
+                                  {"path": "/scenario/belief/cov/0/0", "values": [2]}])");
+  r = c.Post("/v1/sweeps", api::dump(sweep), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422) << r->body;
+  EXPECT_EQ(body_json(r)["error"]["path"], "/grid/1/path");
+
+  // Paged as the runs: two sweeps, one a page.
+  json page = get_json(*server, "/v1/sweeps?limit=1");
+  EXPECT_EQ(page["total"], 2);
+  EXPECT_EQ(page["next_offset"], 1);
+  page = get_json(*server, "/v1/sweeps?limit=1&offset=1");
+  EXPECT_TRUE(page["next_offset"].is_null());
+  ASSERT_EQ(page["sweeps"].size(), 1U);
+  EXPECT_EQ(page["sweeps"][0]["id"], first);  // newest first
+
+  // The runs by name: the sweep's three runs are named after their points.
+  const json all = get_json(*server, "/v1/runs?limit=100");
+  EXPECT_EQ(all["total"], 3);
+  const std::string name = all["runs"][0]["name"].get<std::string>();
+  httplib::Params q{{"name", name}, {"limit", "1"}};
+  r = c.Get("/v1/runs", q, httplib::Headers{});
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  page = body_json(r);
+  EXPECT_EQ(page["total"], 1) << page.dump();
+  EXPECT_EQ(page["runs"][0]["name"], name);
+  EXPECT_TRUE(page["next_offset"].is_null());
+  EXPECT_EQ(server->stop(SIGTERM), 0);
 }
 
 }  // namespace

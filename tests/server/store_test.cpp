@@ -32,6 +32,8 @@ using efeplan::server::PgStore;
 using efeplan::server::SqliteStore;
 using efeplan::server::Store;
 using efeplan::server::StoreError;
+using efeplan::server::RunFilter;
+using efeplan::server::RunRecord;
 using efeplan::server::TrialFilter;
 using efeplan::server::TrialRecord;
 
@@ -226,6 +228,54 @@ TEST_P(StoreTest, ListsNewestFirstWithPaging) {
   EXPECT_EQ(queued[0].id, "r0");  // oldest first for resuming
   EXPECT_FALSE(queued[0].config.empty());
   EXPECT_EQ(store.count_by_status().at("queued"), 5);
+}
+
+// GET /v1/runs?status=&name=: the runs the filter selects, newest first,
+// paged, and counted alike (the list's total).
+TEST_P(StoreTest, ListsRunsByStatusAndName) {
+  Store& store = *store_;
+  // r0..r5: names "run even" / "run odd"; r1, r3 done, r4 failed, the rest queued.
+  for (int i = 0; i < 6; ++i) {
+    NewRun run = make_run("r" + std::to_string(i));
+    run.name = i % 2 == 0 ? "run even" : "run odd";
+    store.create_run(run);
+  }
+  for (const char* id : {"r1", "r3"}) {
+    ASSERT_TRUE(store.mark_running(id));
+    ASSERT_TRUE(store.finish_run(id, "{}"));
+  }
+  ASSERT_TRUE(store.fail_run("r4", "failed", "error", "broken"));
+
+  const auto ids = [](const std::vector<RunRecord>& runs) {
+    std::vector<std::string> out;
+    for (const RunRecord& r : runs) out.push_back(r.id);
+    return out;
+  };
+  RunFilter done;
+  done.status = "done";
+  EXPECT_EQ(ids(store.list_runs(done, 10, 0)), (std::vector<std::string>{"r3", "r1"}));
+  EXPECT_EQ(store.count_runs(done), 2);
+  RunFilter even;
+  even.name = "run even";
+  EXPECT_EQ(ids(store.list_runs(even, 10, 0)), (std::vector<std::string>{"r4", "r2", "r0"}));
+  EXPECT_EQ(ids(store.list_runs(even, 1, 1)), (std::vector<std::string>{"r2"}));
+  EXPECT_EQ(store.count_runs(even), 3);
+  RunFilter both = even;
+  both.status = "queued";
+  EXPECT_EQ(ids(store.list_runs(both, 10, 0)), (std::vector<std::string>{"r2", "r0"}));
+  EXPECT_EQ(store.count_runs(both), 2);
+  both.status = "done";
+  EXPECT_TRUE(store.list_runs(both, 10, 0).empty());
+  EXPECT_EQ(store.count_runs(both), 0);
+  // A name is matched exactly, byte for byte (no pattern, no prefix).
+  RunFilter prefix;
+  prefix.name = "run";
+  EXPECT_EQ(store.count_runs(prefix), 0);
+  prefix.name = "run %";
+  EXPECT_EQ(store.count_runs(prefix), 0);
+  // No filter: every run, as list_runs(limit, offset).
+  EXPECT_EQ(store.count_runs(RunFilter{}), 6);
+  EXPECT_EQ(ids(store.list_runs(RunFilter{}, 2, 0)), ids(store.list_runs(2, 0)));
 }
 
 TEST_P(StoreTest, DuplicateIdIsRejected) {
