@@ -18,7 +18,7 @@ import subprocess
 import tempfile
 import unittest
 
-from efeplan import Client
+from efeplan import ApiError, Client
 
 import requests_data as data
 from server_process import start_for_module
@@ -71,7 +71,31 @@ class OpenApiRequestsTest(unittest.TestCase):
                       base_state=[0, 0, 0, 0], x={"min": -1, "max": 1, "n": 3},
                       y={"min": -1, "max": 1, "n": 3}, objectives=["EFE2", "EFER"],
                       components=True)
+        api.capabilities()
+        api.moments(model=data.PAPER_MODEL, belief=data.PAPER_BELIEF,
+                    approximations=["ET1", "UT"], ut={"alpha": 0.5},
+                    reference={"samples": 1000, "seed": 2})
         run = api.run(data.small_run(repetitions=2, steps=2), timeout=120)
+        # A run's belief under its one name (scenario.belief), and under the
+        # deprecated one the document still takes (initial_belief).
+        api.run(data.small_run(name="belief", repetitions=1, steps=1),
+                scenario={"steps": 1, "belief": data.PAPER_BELIEF}, timeout=120)
+        api.run(data.small_run(name="initial_belief", repetitions=1, steps=1),
+                scenario={"steps": 1, "initial_belief": data.PAPER_BELIEF}, timeout=120)
+        # Cancelled while queued or running, or (on a fast machine) already
+        # done: 409. Either way the request was sent.
+        long_run = api.create_run(data.small_run(name="to cancel", repetitions=50, steps=30))
+        try:
+            api.cancel_run(long_run["id"])
+        except ApiError as e:
+            self.assertEqual(e.status, 409, e)
+        sweep = api.create_sweep(name="steps", base=data.small_run(repetitions=1, steps=1),
+                                 grid=[{"path": "/scenario/steps", "values": [1, 2]}])
+        api.get_sweep(sweep["id"])
+        api.list_sweeps(limit=1, offset=0)
+        list(api.iter_sweeps(page_size=1))
+        api.delete_sweep(sweep["id"])
+        api.delete_run(long_run["id"])
         api.run(name="explicit agent", preset="kouw2024", repetitions=1, seed=3,
                 lost_threshold=0.4, scenario={"steps": 2, "warm_start": "shift"},
                 agents=[{"name": "mine", "objective": {"agent": "EFE2"}, "filter": "ET2"},

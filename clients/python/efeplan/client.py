@@ -293,6 +293,20 @@ class Client:
         ``goal``, ``cov``, ``x``, ``y``, ``objectives``, ``components``)."""
         return self._post("/v1/landscape", request, fields)
 
+    def moments(self, request: Optional[Mapping[str, Any]] = None,
+                **fields: Any) -> Dict[str, Any]:
+        """``POST /v1/moments``: how well each approximation matches the
+        sensor's moments at a belief, against a Monte Carlo reference
+        (``model``, ``belief``, ``approximations``, ``reference``, and the
+        rules' parameter blocks ``ut``, ``ckf``, ``gh``)."""
+        return self._post("/v1/moments", request, fields)
+
+    def capabilities(self) -> Dict[str, Any]:
+        """``GET /v1/capabilities``: the sensors, dynamics presets,
+        approximations, agents, algorithms and constraint kinds this server
+        has, with their parameters."""
+        return self._get("/v1/capabilities")
+
     # ------------------------------------------------------------ runs
 
     def create_run(self, request: Optional[Mapping[str, Any]] = None,
@@ -322,6 +336,13 @@ class Client:
         return self._pages("/v1/runs", {"status": status, "name": name, "limit": page_size},
                            "runs")
 
+    def cancel_run(self, run_id: str) -> Dict[str, Any]:
+        """``POST /v1/runs/{id}/cancel``: stops a queued or running run and
+        returns it, now ``cancelled``, with the summary of the trials it
+        finished. NotFound for an unknown id; ApiError (409) for a run that
+        has already finished."""
+        return self._call("POST", "/v1/runs/%s/cancel" % run_id)
+
     def delete_run(self, run_id: str) -> None:
         """``DELETE /v1/runs/{id}``: cancels the run if it is queued or
         running, and removes it."""
@@ -343,6 +364,38 @@ class Client:
         page at a time, following ``next_offset``."""
         return self._pages("/v1/runs/%s/trajectories" % run_id,
                            {"agent": agent, "rep": rep, "limit": page_size}, "trajectories")
+
+    # ------------------------------------------------------------ sweeps
+
+    def create_sweep(self, request: Optional[Mapping[str, Any]] = None,
+                     **fields: Any) -> Dict[str, Any]:
+        """``POST /v1/sweeps``: one run per point of a grid over fields of a
+        base run (``name``, ``base``: a run request, ``grid``: ``[{"path":
+        JSON pointer into the base run's config, "values": [...]}]``);
+        returns ``{"id", "points", "runs", ...}`` (202)."""
+        return self._post("/v1/sweeps", request, fields, expect=(202,))
+
+    def get_sweep(self, sweep_id: str) -> Dict[str, Any]:
+        """``GET /v1/sweeps/{id}``: per grid point its values, run, status
+        and summary. NotFound for an unknown id."""
+        return self._get("/v1/sweeps/" + sweep_id)
+
+    def list_sweeps(self, *, limit: Optional[int] = None,
+                    offset: Optional[int] = None) -> Dict[str, Any]:
+        """``GET /v1/sweeps``: one page of sweeps, newest first (``{"sweeps",
+        "limit", "offset", "total", "next_offset"}``)."""
+        return self._get("/v1/sweeps", {"limit": limit, "offset": offset})
+
+    def iter_sweeps(self, *, page_size: int = 100) -> Iterator[Dict[str, Any]]:
+        """Every sweep (newest first), fetched ``page_size`` at a time."""
+        return self._pages("/v1/sweeps", {"limit": page_size}, "sweeps")
+
+    def delete_sweep(self, sweep_id: str) -> None:
+        """``DELETE /v1/sweeps/{id}``: cancels and removes the sweep and its
+        runs."""
+        self._call("DELETE", "/v1/sweeps/" + sweep_id, expect=(204,))
+
+    # ------------------------------------------------------------ waiting
 
     def wait_run(self, run_id: str, *, timeout: Optional[float] = None,
                  poll_interval: float = 0.1, max_interval: float = 2.0,
