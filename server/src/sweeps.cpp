@@ -37,16 +37,23 @@ std::vector<Axis> parse_grid(const json& grid, const json& config) {
   for (std::size_t i = 0; i < grid.size(); ++i) {
     const std::string at = "/grid/" + std::to_string(i);
     const json& g = grid[i];
-    if (!g.is_object()) throw unprocessable("wrong_type", "a grid entry must be an object", at);
+    if (!g.is_object()) {
+      throw unprocessable("wrong_type",
+                          "expected a grid entry: an object with the fields path, values", at);
+    }
     for (const auto& [key, v] : g.items()) {
       (void)v;
       if (key != "path" && key != "values") {
-        throw unprocessable("unknown_field", "unknown field '" + key + "'", at + "/" + key);
+        throw unprocessable("unknown_field",
+                            "unknown field '" + key + "' in a grid entry; allowed: path, values",
+                            at + "/" + key);
       }
     }
-    if (!g.contains("path")) throw unprocessable("missing_field", "missing 'path'", at + "/path");
+    if (!g.contains("path")) {
+      throw unprocessable("missing_field", "missing required field 'path'", at + "/path");
+    }
     if (!g.contains("values")) {
-      throw unprocessable("missing_field", "missing 'values'", at + "/values");
+      throw unprocessable("missing_field", "missing required field 'values'", at + "/values");
     }
     if (!g["path"].is_string()) {
       throw unprocessable("wrong_type", "'path' must be a JSON pointer string", at + "/path");
