@@ -321,6 +321,44 @@ class RunTest(unittest.TestCase):
             self.api.delete_run(ids[0])
 
 
+    def test_sweep_points_are_runs_with_their_values(self):
+        sweep = self.api.create_sweep(
+            name="py sweep", base=data.small_run(repetitions=1, steps=1),
+            grid=[{"path": "/scenario/belief/cov/0/0", "values": [0.25, 0.75]}])
+        self.assertEqual(sweep["points"], 2)
+        got = self.api.get_sweep(sweep["id"])
+        values = []
+        for point in got["points"]:
+            run = self.api.wait_run(point["run"], timeout=60)
+            values.append(run["config"]["scenario"]["belief"]["cov"][0][0])
+        self.assertEqual(values, [0.25, 0.75])
+        self.assertIn(sweep["id"], [s["id"] for s in self.api.iter_sweeps(page_size=1)])
+        self.api.delete_sweep(sweep["id"])
+        with self.assertRaises(efeplan.NotFound):
+            self.api.get_sweep(sweep["id"])
+        # A sweep's mistakes, its base run's under /base, in one answer.
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.create_sweep(base=data.small_run(repetitions=0), grid="steps")
+        self.assertEqual([d.path for d in cm.exception.details], ["/base/repetitions"])
+        with self.assertRaises(efeplan.ValidationError) as cm:
+            self.api.create_sweep(colour=1, base=data.small_run(repetitions=0))
+        self.assertEqual([d.path for d in cm.exception.details],
+                         ["/colour", "/base/repetitions", "/grid"])
+
+    def test_cancel_run(self):
+        created = self.api.create_run(data.small_run(name="cancel me", repetitions=100, steps=30))
+        try:
+            run = self.api.cancel_run(created["id"])
+        except efeplan.ApiError as e:  # it finished first (409)
+            self.assertEqual(e.status, 409, e)
+        else:
+            self.assertEqual(run["status"], "cancelled")
+            self.assertEqual(self.api.get_run(created["id"])["status"], "cancelled")
+        self.api.delete_run(created["id"])
+        with self.assertRaises(efeplan.NotFound):
+            self.api.cancel_run(created["id"])
+
+
 class QueryTest(unittest.TestCase):
     """Query parameters are validated like body fields, and the list
     routes filter for real."""
