@@ -541,22 +541,32 @@ json landscape(const json& request, const Limits& limits) {
         if (!o.value().is_object()) {
           o.fail(codes::kWrongType,
                  "expected an objective: an agent's name (\"EFE2\"), {\"agent\": \"EFE2\", ...} "
-                 "or {\"name\", \"approximation\": \"ET2\", ...}; got " +
+                 "or {\"name\", \"approximation\": \"ET2\", ...} or {\"name\", "
+                 "\"objective\"}; got " +
                      detail::type_name(o.value()));
         }
-        // {"name", ...objective fields}: the objective without its name.
-        json rest = o.value();
-        if (auto n = o.optional("name")) {
-          name = n->string(100);
-          rest.erase("name");
-        } else if (auto a = o.optional("agent"); a && a->value().is_string()) {
-          name = a->string(100);
+        if (o.has("objective")) {
+          // {"name", "objective"}: a run's agent's form (its objective in
+          // any of the objective's forms).
+          o.allow_only({"name", "objective"}, "a named objective");
+          name = o.required("name").string(100);
+          obj = detail::parse_objective(o.required("objective"), model,
+                                        goal.state ? &*goal.state : nullptr);
         } else {
-          detail::reject(codes::kMissingField, "an objective object needs a 'name'",
-                         o.path_to("name"));
+          // {"name", ...objective fields}: the objective without its name.
+          json rest = o.value();
+          if (auto n = o.optional("name")) {
+            name = n->string(100);
+            rest.erase("name");
+          } else if (auto a = o.optional("agent"); a && a->value().is_string()) {
+            name = a->string(100);
+          } else {
+            detail::reject(codes::kMissingField, "an objective object needs a 'name'",
+                           o.path_to("name"));
+          }
+          obj = detail::parse_objective(Field(rest, o.path()), model,
+                                        goal.state ? &*goal.state : nullptr);
         }
-        obj = detail::parse_objective(Field(rest, o.path()), model,
-                                      goal.state ? &*goal.state : nullptr);
       }
       if (obj.kind == Objective::Kind::kMpc) {
         o.fail(codes::kInvalidValue,

@@ -127,6 +127,28 @@ TEST(Vocabulary, AnAgentsNameIsAnObjectiveWhereverOneIsTaken) {
   }
 }
 
+// A landscape objective also takes a run's agent's form, {"name",
+// "objective"}, its objective in any of the objective's forms.
+TEST(Vocabulary, ALandscapeObjectiveTakesARunsAgentForm) {
+  json shorthand = landscape_request();
+  shorthand["objectives"] = json::array({"EFE2", "EFER"});
+  json agent_form = landscape_request();
+  agent_form["objectives"] = json::parse(R"([{"name": "mine", "objective": "EFE2"},
+      {"name": "other", "objective": {"agent": "EFER"}}])");
+  const json a = api::landscape(shorthand, Limits{});
+  const json b = api::landscape(agent_form, Limits{});
+  EXPECT_EQ(a["values"]["EFE2"], b["values"]["mine"]);
+  EXPECT_EQ(a["values"]["EFER"], b["values"]["other"]);
+  json extra = agent_form;
+  extra["objectives"][0]["ambiguity"] = false;
+  expect_api_error([&] { (void)api::landscape(extra, Limits{}); }, 422, "unknown_field",
+                   "/objectives/0/ambiguity");
+  json unnamed = agent_form;
+  unnamed["objectives"][1].erase("name");
+  expect_api_error([&] { (void)api::landscape(unnamed, Limits{}); }, 422, "missing_field",
+                   "/objectives/1/name");
+}
+
 TEST(Vocabulary, AWrongFormNamesTheAcceptedForms) {
   std::string message;
   json belief = plan_request();
