@@ -45,8 +45,9 @@ void add_details(api::json& j, const RunRecord& r) {
 }
 
 // A list item's summary headline: per agent, the final distance to the goal
-// and the minimum distance to a station (mean and standard error); null
-// while the run has no summary.
+// and the minimum distance to a station (mean and standard error), and the
+// collision fraction of a run with keep-out disks; null while the run has
+// no summary.
 api::json headline(const std::optional<std::string>& summary) {
   if (!summary) return nullptr;
   const api::json s = api::json::parse(*summary, nullptr, false);
@@ -59,6 +60,8 @@ api::json headline(const std::optional<std::string>& summary) {
                             "min_station_distance_mean", "min_station_distance_se"}) {
       h[key] = v.value(key, api::json(nullptr));
     }
+    // Only a run with keep-out constraints has it.
+    if (v.contains("collision_fraction")) h["collision_fraction"] = v["collision_fraction"];
     out[agent] = std::move(h);
   }
   return out;

@@ -717,6 +717,134 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assertClean('custom-run');
   });
 
+  test('keep-out disks are placed on the plot, planned around, reported per step and carried into a run', { timeout: 400_000 }, async () => {
+    phase = 'keep-out';
+    await page.click('#tab-plan');
+    await page.click('#plan-reset');
+    await page.click('#plan-clear');
+    const form = page.locator('#plan-form');
+    const disksField = form.locator('.field[data-path="/constraints/keep_out"]');
+    await disksField.getByRole('button', { name: 'Add a keep-out disk' }).click();
+    let req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.deepEqual(req.constraints.keep_out, [{ center: [0, 0], radius: 0.3 }]);
+    const pixel = (x, y) => page.evaluate(([px, py]) => {
+      const gd = document.getElementById('plan-plot');
+      const fl = gd._fullLayout;
+      const r = gd.getBoundingClientRect();
+      return [r.left + fl.xaxis._offset + fl.xaxis.l2p(px), r.top + fl.yaxis._offset + fl.yaxis.l2p(py)];
+    }, [x, y]);
+    const drag = async ([ax, ay], [bx, by]) => {
+      await page.mouse.move(ax, ay);
+      await page.mouse.down();
+      await page.mouse.move((ax + bx) / 2, (ay + by) / 2, { steps: 4 });
+      await page.mouse.move(bx, by, { steps: 4 });
+      await page.mouse.up();
+    };
+    // Drag the disk's centre from the station to (0.5, 0), then its rim to radius 0.2.
+    await page.selectOption('#plan-place', 'keepout:0');
+    await drag(await pixel(0, 0), await pixel(0.5, 0));
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    const c = req.constraints.keep_out[0].center;
+    assert.ok(Math.abs(c[0] - 0.5) < 0.05 && Math.abs(c[1]) < 0.05, `centre dragged to ${c}`);
+    await page.selectOption('#plan-place', 'keepout-radius:0');
+    await drag(await pixel(c[0] + 0.25, c[1]), await pixel(c[0] + 0.2, c[1]));
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.ok(Math.abs(req.constraints.keep_out[0].radius - 0.2) < 0.05, `radius dragged to ${req.constraints.keep_out[0].radius}`);
+    // The disk drawn is the request's.
+    const disk = (await plotData('plan-plot')).find((d) => d.meta && d.meta.kind === 'keep_out');
+    const drawnR = Math.max(...disk.x) - req.constraints.keep_out[0].center[0];
+    assert.ok(Math.abs(drawnR - req.constraints.keep_out[0].radius) < 1e-9, `drawn radius ${drawnR}`);
+    // The typed field follows, and the maximum probability is typed.
+    assert.match(await disksField.locator('textarea').inputValue(), new RegExp(`^${c[0]}  ${c[1]}  ${req.constraints.keep_out[0].radius}$`));
+    await form.getByLabel(/Maximum probability of being in a disk/).fill('0.2');
+    await page.selectOption('#plan-place', '');
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelectorAll('#plan-table tbody tr').length === 1);
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.equal(req.constraints.max_probability, 0.2);
+    const direct = await apiJson(base, 'POST', 'v1/plan', req);
+    assert.equal(direct.status, 200, JSON.stringify(direct.body));
+    const ko = direct.body.keep_out;
+    assert.equal(direct.body.solver.status, 'converged', direct.body.solver.message);
+    assert.ok(ko.satisfied && ko.largest_probability <= 0.2);
+    const row = page.locator('#plan-table tbody tr').first();
+    close(Number(await row.locator('td.num[data-value]').getAttribute('data-value')), ko.largest_probability, 'largest keep-out probability in the table');
+    // Per step: the bound on the terms figure and in the hover of the means.
+    const bars = await plotData('plan-bars');
+    const pk = bars.find((d) => d.meta && d.meta.kind === 'keep-out-probability');
+    closeArrays(pk.y, direct.body.steps.map((st) => st.keep_out_probability), 'per-step keep-out probability');
+    assert.equal(bars.find((d) => d.meta && d.meta.kind === 'keep-out-limit').y[0], 0.2);
+    const means = (await plotData('plan-plot')).find((d) => d.meta && d.meta.kind === 'plan-means');
+    closeArrays(means.customdata.map((cd) => cd[1]), direct.body.steps.map((st) => st.keep_out_probability), 'hover keep-out probability');
+    // A second disk on the start, typed: no plan can keep it, and the page says so.
+    const text = await disksField.locator('textarea').inputValue();
+    await disksField.locator('textarea').fill(`${text}\n0 -1 0.5`);
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelectorAll('#plan-table tbody tr').length === 2);
+    const bad = page.locator('#plan-table tbody tr').nth(1);
+    assert.equal(await bad.locator('td[data-status]').getAttribute('data-status'), 'infeasible');
+    assert.match(await page.innerText('#plan-status'), /infeasible.*least-violating plan/);
+    const badDirect = await apiJson(base, 'POST', 'v1/plan', JSON.parse(await page.inputValue('#plan-raw')));
+    assert.equal(badDirect.body.solver.status, 'infeasible');
+    close(Number(await bad.locator('td.num[data-value]').getAttribute('data-value')), badDirect.body.keep_out.largest_probability, 'infeasible plan\'s largest probability');
+    assert.equal(await bad.locator('td.violated').count(), 1);
+    await shot('plan-keep-out.png');
+    // A radius the API refuses is shown at the disks' field.
+    await disksField.locator('textarea').fill(`${text}\n0 -1 -0.5`);
+    phase = 'keep-out-422';
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelector('#plan-form .field[data-path="/constraints/keep_out"]').classList.contains('has-error'));
+    assert.match(await disksField.locator('.field-error').innerText(), /radius|positive|> ?0/i);
+    phase = 'keep-out';
+    // Remove the second disk with its button.
+    await disksField.getByRole('button', { name: /Remove keep-out disk 2/ }).click();
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.equal(req.constraints.keep_out.length, 1);
+
+    // The set-up as a run: the disk goes with it, the run page draws it and
+    // reports each agent's collision fraction; so does the list's headline.
+    await page.click('#plan-to-run');
+    await page.waitForFunction(() => window.location.hash === '#runs');
+    await page.getByLabel('Repetitions per agent').fill('3');
+    await page.getByLabel('Steps per trajectory').fill('4');
+    const runReq = JSON.parse(await page.inputValue('#run-raw'));
+    assert.deepEqual(runReq.scenario.constraints, req.constraints);
+    const scen = (await plotData('run-scenario-plot')).find((d) => d.meta && d.meta.kind === 'keep_out');
+    assert.ok(scen, 'the run form\'s set-up draws the disk');
+    await page.click('#run-submit');
+    const card = page.locator('.progress-card').first();
+    await card.waitFor();
+    const runId = await card.getAttribute('data-run-id');
+    await page.waitForFunction((id) => {
+      const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
+      return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
+    }, runId, { timeout: 300_000, polling: 200 });
+    assert.equal(await card.getAttribute('data-status'), 'done', await card.innerText());
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(runId)}`)).body;
+    assert.deepEqual(run.config.scenario.constraints.keep_out, req.constraints.keep_out);
+    await page.click('#runs-refresh');
+    await page.waitForFunction((id) => {
+      const tr = document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(id)}"]`);
+      return tr && tr.querySelector('.collision');
+    }, runId);
+    const list = (await apiJson(base, 'GET', 'v1/runs?limit=10')).body.runs.find((r) => r.id === runId);
+    for (const [agent, h] of Object.entries(list.headline)) {
+      assert.equal(typeof h.collision_fraction, 'number', `${agent}: the headline carries the collision fraction`);
+      close(Number(await page.getAttribute(`#runs-table tr[data-run-id="${runId}"] .headline div[data-agent="${agent}"] .collision`, 'data-value')), h.collision_fraction, `${agent} headline collisions`);
+      close(h.collision_fraction, run.summary[agent].collision_fraction, `${agent} headline = summary`);
+    }
+    await card.getByRole('link', { name: 'Open' }).click();
+    await page.waitForFunction(() => document.querySelectorAll('#run-summary-table td[data-metric="collision_fraction"]').length > 0);
+    for (const [agent, stats] of Object.entries(run.summary)) {
+      close(Number(await page.getAttribute(`#run-summary-table tr[data-agent="${agent}"] td[data-metric="collision_fraction"]`, 'data-value')), stats.collision_fraction, `${agent} collision fraction`);
+    }
+    await page.waitForFunction(() => (document.getElementById('run-plot').data || []).some((t) => t.meta && t.meta.kind === 'keep_out'));
+    const runDisk = (await plotData('run-plot')).find((d) => d.meta && d.meta.kind === 'keep_out');
+    close(Math.max(...runDisk.x), req.constraints.keep_out[0].center[0] + req.constraints.keep_out[0].radius, 'the run figure\'s disk');
+    await shot('run-keep-out.png');
+    assertClean('keep-out');
+  });
+
   test('the Accuracy view shows the moments of /v1/moments side by side and the error map', { timeout: 300_000 }, async () => {
     phase = 'accuracy';
     await page.click('#tab-accuracy');

@@ -66,7 +66,7 @@ export function matrixText(m) {
   return m.map((row) => row.map(numText).join('  ')).join('\n');
 }
 
-class InputError extends Error {}
+export class InputError extends Error {}
 
 function parseNumber(text, what = 'a number') {
   const t = text.trim();
@@ -274,6 +274,13 @@ export class RequestForm {
       entry.inputs.push(input);
     }
     if (help) wrap.append(help);
+    // Buttons that act on the request (add or remove an entry), rebuilt as
+    // the request changes: field.buttons(request) -> [{label, aria, run(request)}].
+    if (field.buttons) {
+      entry.buttonBox = document.createElement('div');
+      entry.buttonBox.className = 'field-buttons';
+      wrap.append(entry.buttonBox);
+    }
     wrap.append(error);
     this.controls.set(field.path, entry);
     return wrap;
@@ -407,11 +414,31 @@ export class RequestForm {
         entry.labelNode.textContent = field.kind === 'checkbox' ? ` ${t}` : t;
       }
       if (typeof field.help === 'function' && entry.help) entry.help.textContent = field.help(this.request);
+      if (entry.buttonBox) this.fillButtons(entry);
     }
     // Hide a group whose fields are all hidden.
     for (const fs of this.container.querySelectorAll('fieldset.group')) {
       const fields = [...fs.querySelectorAll(':scope > .field')];
       fs.hidden = fields.length > 0 && fields.every((f) => f.hidden);
+    }
+  }
+
+  fillButtons(entry) {
+    entry.buttonBox.textContent = '';
+    for (const b of entry.field.buttons(this.request)) {
+      const button = document.createElement('button');
+      button.type = 'button';
+      button.className = 'small';
+      button.textContent = b.label;
+      if (b.aria) button.setAttribute('aria-label', b.aria);
+      button.addEventListener('click', () => {
+        b.run(this.request);
+        this.inputErrors.delete(entry.field.path);
+        this.clearError(entry.field.path);
+        this.refresh();
+        this.onChange(this.request);
+      });
+      entry.buttonBox.append(button);
     }
   }
 

@@ -16,6 +16,7 @@ import { objectiveFields, solverFields } from './objective.js';
 import { axis, baseLayout, draw, keepOutTraces, pointTrace, stationTrace } from './plots.js';
 import { paperPlanRequest } from './presets.js';
 import { Placer } from './scenario.js';
+import { keepOutFields, keepOutTargets, placeKeepOut } from './keepout.js';
 
 const ARROW_SCALE = 0.15;   // plane units per unit of control in the arrows
 const DASHES = ['solid', 'dash', 'dot', 'dashdot'];
@@ -37,7 +38,7 @@ export function block(cov, pos) {
   return [[cov[pos[0]][pos[0]], cov[pos[0]][pos[1]]], [cov[pos[1]][pos[0]], cov[pos[1]][pos[1]]]];
 }
 
-const setupKey = (r) => JSON.stringify({ model: r.model, goal: r.goal });
+const setupKey = (r) => JSON.stringify({ model: r.model, goal: r.goal, constraints: r.constraints });
 
 // Fields of the belief and the goal (shared with the Runs form's custom set-up).
 export function beliefGoalFields(caps, { model = '/model', mean = '/belief/mean', cov = '/belief/cov', goal = '/goal', beliefGroup = 'Belief at the start' } = {}) {
@@ -150,6 +151,7 @@ export class PlanView {
       ...objectiveFields(caps),
       { group: 'Planning', path: '/horizon', label: 'Horizon (steps)', kind: 'int' },
       ...boundsFields(caps),
+      ...keepOutFields(caps, '/constraints'),
       ...solverFields(caps),
     ];
     const initial = paperPlanRequest();
@@ -167,9 +169,9 @@ export class PlanView {
     this.placer = new Placer({
       plot: this.plot,
       select: document.getElementById('plan-place'),
-      targets: () => placementTargets(caps, this.form.request),
+      targets: () => [...placementTargets(caps, this.form.request), ...keepOutTargets(caps, this.form.request, '/constraints')],
       place: (id, p, { final }) => {
-        const now = placeInto(caps, this.form.request, id, p, { fit });
+        const now = placeKeepOut(this.form.request, '/constraints', id, p) || placeInto(caps, this.form.request, id, p, { fit });
         this.form.refresh();
         if (final) this.form.onChange(this.form.request);
         else this.renderTrajectories();
@@ -211,6 +213,7 @@ export class PlanView {
     };
     if (r.control_bounds) scenario.control_bounds = r.control_bounds;
     if (r.solver) scenario.solver = r.solver;
+    if (r.constraints) scenario.constraints = r.constraints;
     const name = objectiveAgent(r.objective, this.caps);
     const agent = r.objective && r.objective.agent !== undefined && Object.keys(r.objective).length === 1
       ? r.objective.agent : { name, objective: r.objective };
@@ -242,7 +245,11 @@ export class PlanView {
       this.plans.push(plan);
       this.barsPlan = plan.id;
       const ms = performance.now() - started;
-      this.status.textContent = `Plan #${plan.id} (${agent}): ${response.solver ? response.solver.status : 'done'}; round trip ${ms.toFixed(0)} ms.`;
+      const ko = response.keep_out;
+      const infeasible = response.solver && response.solver.status === 'infeasible';
+      const koText = ko ? ` Keep-out: largest P(in a disk) ${fmt(ko.largest_probability, 3)} against the limit ${fmt(ko.max_probability, 3)}${infeasible ? ': no plan keeps every disk\'s probability under the limit; this is the least-violating plan' : ''}.` : '';
+      this.status.textContent = `Plan #${plan.id} (${agent}): ${response.solver ? response.solver.status : 'done'}; round trip ${ms.toFixed(0)} ms.${koText}`;
+      this.status.classList.toggle('status-warning', infeasible);
       this.renderAll();
     } catch (err) {
       this.status.textContent = 'The plan failed.';
@@ -321,6 +328,9 @@ export class PlanView {
             hovertemplate: `${name}: station (%{x:.3g}, %{y:.3g})<extra></extra>`, meta: { kind: 'plan-station', plan: plan.id },
           });
         }
+        for (const t of keepOutTraces(plan.request.constraints)) {
+          markers.push({ ...t, name: `${name} keep-out`, legendgroup: group, showlegend: false, fill: 'none', line: { color: plan.color, width: 1.5, dash: 'dash' }, meta: { kind: 'plan-keep-out', plan: plan.id } });
+        }
         const g = goalPosition(caps, plan.request, plan.request.model);
         if (g) {
           markers.push({
@@ -352,10 +362,10 @@ export class PlanView {
       traces.push({
         type: 'scatter', mode: 'lines+markers', name, legendgroup: group,
         x: means.map((p) => p[0]), y: means.map((p) => p[1]),
-        customdata: means.map((_, k) => k + 1),
+        customdata: means.map((_, k) => (steps[k].keep_out_probability !== undefined ? [k + 1, steps[k].keep_out_probability] : [k + 1])),
         line: { color: plan.color, width: 2.5, dash: plan.dash },
         marker: { color: plan.color, size: 7 },
-        hovertemplate: `${name}, step %{customdata}: (%{x:.4g}, %{y:.4g})<extra></extra>`,
+        hovertemplate: `${name}, step %{customdata[0]}: (%{x:.4g}, %{y:.4g})${plan.response.keep_out ? '<br>P(in a keep-out disk) ≤ %{customdata[1]:.3g}' : ''}<extra></extra>`,
         meta: { kind: 'plan-means', plan: plan.id, agent: plan.agent },
       });
       // Each control drawn from the position where it is applied (the
@@ -425,12 +435,25 @@ export class PlanView {
     document.getElementById('plan-control-constant').textContent = plan
       ? `The control bars are (eta/2)|u|^2: the constant (D_u/2) log(2 pi/eta) = ${fmt(c, 5)} nats per step (D_u = ${plan.layout.controlDim}, eta = ${fmt(eta, 3)}) is left out.`
       : 'The control bars leave out the constant (D_u/2) log(2 pi/eta) of every step.';
-    draw(this.bars, [term('risk', 'risk'), term('ambiguity', 'ambiguity'), term('control', 'control (η/2)|u|²', (v) => v - c)], baseLayout({
+    const traces = [term('risk', 'risk'), term('ambiguity', 'ambiguity'), term('control', 'control (η/2)|u|²', (v) => v - c)];
+    const ko = plan && plan.response.keep_out;
+    if (ko) {
+      traces.push({
+        type: 'scatter', mode: 'lines+markers', name: 'P(in keep-out) bound', x, y: steps.map((st) => st.keep_out_probability), yaxis: 'y2',
+        line: { color: '#b42318', width: 2 }, marker: { size: 6, color: '#b42318' },
+        hovertemplate: 'P(in a keep-out disk), step %{x}: ≤ %{y:.3g}<extra></extra>', meta: { kind: 'keep-out-probability', plan: plan.id },
+      }, {
+        type: 'scatter', mode: 'lines', name: `limit ${fmt(ko.max_probability, 3)}`, x: [0.5, steps.length + 0.5], y: [ko.max_probability, ko.max_probability], yaxis: 'y2',
+        line: { color: '#b42318', width: 1, dash: 'dot' }, hoverinfo: 'skip', meta: { kind: 'keep-out-limit', plan: plan.id },
+      });
+    }
+    draw(this.bars, traces, baseLayout({
       barmode: 'group',
+      ...(ko ? { yaxis2: axis('P(keep-out)', { overlaying: 'y', side: 'right', range: [0, Math.min(1, Math.max(ko.max_probability, ...ko.probability) * 1.15)], showgrid: false, nticks: 4, tickformat: '.2~f' }) } : {}),
       annotations: plan ? [] : [emptyNote('No plan yet')],
       xaxis: axis('step', { dtick: 1, ...(plan ? {} : { range: [0.5, 5.5] }) }),
       yaxis: axis('nats', { zeroline: true, zerolinecolor: '#9aa0a6' }),
-      margin: { l: 56, r: 8, t: 30, b: 40 },
+      margin: { l: 56, r: ko ? 56 : 8, t: 30, b: 40 },
       legend: { orientation: 'h', x: 0, y: 1.02, yanchor: 'bottom', xanchor: 'left', font: { size: 12 } },
     }));
   }
@@ -517,8 +540,22 @@ export class PlanView {
       for (const k of ['total', 'risk', 'ambiguity']) td(fmt(r.efe ? r.efe[k] : null, 6), 'num');
       // The control total without its constant, as in the bars.
       td(fmt(r.efe ? r.efe.control - c * (r.steps || []).length : null, 6), 'num').title = `with the constant: ${fmt(r.efe ? r.efe.control : null, 6)}`;
-      const st = td(`${s.status || '—'}${s.converged === false ? ' (not converged)' : ''}`);
+      const st = td('');
+      st.dataset.status = s.status || '';
+      const badge = document.createElement('span');
+      badge.className = `badge badge-${s.status === 'infeasible' ? 'failed' : (s.status === 'converged' ? 'done' : 'unknown')}`;
+      badge.textContent = s.status || '—';
+      st.append(badge);
+      if (s.status !== 'infeasible' && s.converged === false) st.append(' (not converged)');
       if (s.message) st.title = s.message;
+      // The keep-out bound: the largest over steps and disks, against the limit.
+      const ko = r.keep_out;
+      const kc = td(ko ? `${fmt(ko.largest_probability, 3)} ${ko.satisfied ? '≤' : '>'} ${fmt(ko.max_probability, 3)}` : '—', 'num');
+      if (ko) {
+        kc.dataset.value = String(ko.largest_probability);
+        kc.classList.toggle('violated', !ko.satisfied);
+        kc.title = `P(in a disk) per step (bound): ${(ko.probability || []).map((v) => fmt(v, 3)).join(', ')}`;
+      }
       td(s.evaluations === undefined ? '—' : String(s.evaluations), 'num');
       td(fmt(s.time_ms, 3), 'num');
       const actions = td('', 'actions');

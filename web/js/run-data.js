@@ -15,6 +15,17 @@ export const METRICS = [
   ['plan_ms_median', 'Planning time, median (ms)'],
 ];
 
+// Reported only for a run with keep-out disks.
+export const COLLISION = ['collision_fraction', 'Collision fraction (keep-out)'];
+
+// The metrics a summary's table shows: the contract's, and the collision
+// fraction when any agent has it.
+export function summaryMetrics(entries) {
+  return entries.some(({ stats }) => typeof stats.collision_fraction === 'number') ? [...METRICS.slice(0, 4), COLLISION, METRICS[4]] : METRICS;
+}
+
+export const isFraction = (key) => key === 'lost_fraction' || key === 'collision_fraction';
+
 const nameOf = (a) => (typeof a === 'string' ? a : (a && a.name) || '?');
 // GET /v1/runs lists the agents' names; a run's own record has its config.
 export const runAgents = (run) => (Array.isArray(run.agents) ? run.agents : ((run.config && run.config.agents) || [])).map(nameOf);

@@ -9,7 +9,7 @@ import { swatch } from './colors.js';
 import { fmt } from './geometry.js';
 import { purge } from './plots.js';
 import {
-  Eta, METRICS, TERMINAL, allPages, formatDate, oneTrial, progressOf, runAgents, runName, runReps, runScenario, shortId, summaryEntries,
+  Eta, TERMINAL, allPages, isFraction, summaryMetrics, formatDate, oneTrial, progressOf, runAgents, runName, runReps, runScenario, shortId, summaryEntries,
 } from './run-data.js';
 import { downloadText, runJson, summaryCsv, trajectoriesCsv } from './run-export.js';
 import { drawFigure3, drawPlayback, drawTimePlot, scenarioMarkers, seriesFromSummary, seriesFromTrials } from './run-figures.js';
@@ -150,6 +150,7 @@ export class RunDetail {
 
   renderSummary(run) {
     const entries = summaryEntries(run.summary);
+    const METRICS = summaryMetrics(entries);
     const thead = document.querySelector('#run-summary-table thead');
     const tbody = document.querySelector('#run-summary-table tbody');
     thead.textContent = '';
@@ -178,7 +179,7 @@ export class RunDetail {
         if (typeof v === 'number') td.dataset.value = String(v);
         const seKey = key.replace(/_mean$/, '_se');
         const se = seKey !== key ? stats[seKey] : undefined;
-        td.textContent = key === 'lost_fraction' && typeof v === 'number'
+        td.textContent = isFraction(key) && typeof v === 'number'
           ? `${fmt(v * 100, 3)} %`
           : `${fmt(v)}${typeof se === 'number' ? ` ± ${fmt(se, 2)}` : ''}`;
         tr.append(td);

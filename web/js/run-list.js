@@ -11,7 +11,9 @@ import { apiDefault } from './objective.js';
 import { block, beliefGoalFields, boundsFields, placeInto, placementTargets } from './plan.js';
 import { ellipsePoints } from './geometry.js';
 import { goalPosition, stationsOf } from './model.js';
-import { axis, baseLayout, draw, pointTrace, stationTrace } from './plots.js';
+import { axis, baseLayout, draw, keepOutTraces, pointTrace, stationTrace } from './plots.js';
+import { keepOutFields, keepOutTargets, placeKeepOut } from './keepout.js';
+import { fmt } from './geometry.js';
 import { Placer } from './scenario.js';
 import { paperPlanRequest } from './presets.js';
 import { Eta, TERMINAL, formatDate, progressOf, runAgents, runName, runReps, shortId } from './run-data.js';
@@ -45,6 +47,34 @@ export function statusBadge(status) {
   s.className = `badge badge-${status || 'unknown'}`;
   s.textContent = status || 'unknown';
   return s;
+}
+
+// A list item's summary headline: per agent the final distance to the goal
+// and the closest approach to a station (mean ± standard error), and the
+// collision fraction of a run with keep-out disks.
+export function headlineNode(headline) {
+  const box = document.createElement('div');
+  if (!headline || typeof headline !== 'object') { box.textContent = '—'; return box; }
+  for (const [agent, h] of Object.entries(headline)) {
+    if (!h || typeof h !== 'object') continue;
+    const line = document.createElement('div');
+    line.dataset.agent = agent;
+    const pm = (m, se) => `${fmt(m, 3)}${typeof se === 'number' ? ` ± ${fmt(se, 2)}` : ''}`;
+    line.append(swatch(agent), ` ${agent}: final ${pm(h.final_distance_mean, h.final_distance_se)}`);
+    const rest = document.createElement('span');
+    rest.className = 'muted';
+    rest.textContent = `, station ${pm(h.min_station_distance_mean, h.min_station_distance_se)}`;
+    line.append(rest);
+    if (typeof h.collision_fraction === 'number') {
+      const c = document.createElement('span');
+      c.className = 'collision';
+      c.dataset.value = String(h.collision_fraction);
+      c.textContent = `, collisions ${fmt(100 * h.collision_fraction, 3)} %`;
+      line.append(c);
+    }
+    box.append(line);
+  }
+  return box;
 }
 
 export class RunList {
@@ -108,6 +138,8 @@ export class RunList {
       ...beliefGoalFields(caps, { model: '/scenario/model', mean: '/scenario/initial_belief/mean', cov: '/scenario/initial_belief/cov', goal: '/scenario/goal', beliefGroup: 'Initial belief' }).map(inCustom),
       ...boundsFields(caps, { model: '/scenario/model', bounds: '/scenario/control_bounds', group: 'Controls' }).map(inCustom),
       ...(warm ? [inCustom({ group: 'Controls', path: '/scenario/warm_start', label: 'Warm start of each step\'s plan', kind: 'select', optional: true, options: warm.enum, placeholder: `default ${warm.default}` })] : []),
+      // Keep-out disks apply to a preset's scenario too (they override nothing).
+      ...keepOutFields(caps, '/scenario/constraints', { group: 'Keep-out zones' }),
     ];
     this.form = new RequestForm({
       prefix: 'run',
@@ -124,9 +156,9 @@ export class RunList {
     this.placer = new Placer({
       plot: document.getElementById('run-scenario-plot'),
       select: document.getElementById('run-place'),
-      targets: () => (custom(this.form.request) ? placementTargets(caps, this.form.request, at) : []),
+      targets: () => (custom(this.form.request) ? [...placementTargets(caps, this.form.request, at), ...keepOutTargets(caps, this.form.request, '/scenario/constraints')] : []),
       place: (id, p, { final }) => {
-        const now = placeInto(caps, this.form.request, id, p, { ...at, starts: ['/scenario/initial_state', '/scenario/initial_belief/mean'], fit });
+        const now = placeKeepOut(this.form.request, '/scenario/constraints', id, p) || placeInto(caps, this.form.request, id, p, { ...at, starts: ['/scenario/initial_state', '/scenario/initial_belief/mean'], fit });
         this.form.refresh();
         if (final) this.form.onChange(this.form.request); else this.renderScenario();
         return now;
@@ -155,6 +187,7 @@ export class RunList {
     const traces = [];
     const stations = stationsOf(caps, sc.model);
     if (stations.length) traces.push(stationTrace(stations));
+    traces.push(...keepOutTraces(sc.constraints));
     const x0 = Array.isArray(sc.initial_state) ? [sc.initial_state[pos[0]], sc.initial_state[pos[1]]] : null;
     if (x0) traces.push(pointTrace('start', 'true start', x0, 'circle-open'));
     const b = sc.initial_belief;
@@ -245,6 +278,7 @@ export class RunList {
       td(statusBadge(run.status));
       td('', 'agents').append(...agentTags(runAgents(run)));
       td(String(runReps(run)), 'num reps');
+      td(headlineNode(run.headline), 'headline');
       const { completed, total } = progressOf(run);
       const prog = document.createElement('progress');
       prog.max = Math.max(1, total);
