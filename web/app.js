@@ -1,6 +1,7 @@
-// efeplan dashboard: four views (Plan, Landscape, Accuracy, Runs) behind
-// keyboard-usable tabs, routed by the URL hash (#plan, #landscape,
-// #accuracy, #runs, #runs/<id>). Every form is built from the server's
+// efeplan dashboard: five views (Plan, Landscape, Accuracy, Runs, Sweeps)
+// behind keyboard-usable tabs, routed by the URL hash (#plan, #landscape,
+// #accuracy, #runs, #runs/<id>, #runs/compare/<id>,<id>..., #sweeps,
+// #sweeps/<id>). Every form is built from the server's
 // GET /v1/capabilities; <body data-ready> is set once they all are.
 
 import { AccuracyView } from './js/accuracy.js';
@@ -9,8 +10,9 @@ import { LandscapeView } from './js/landscape.js';
 import { PlanView } from './js/plan.js';
 import { resizeWithin } from './js/plots.js';
 import { RunsView } from './js/runs.js';
+import { SweepsView } from './js/sweeps.js';
 
-const TABS = ['plan', 'landscape', 'accuracy', 'runs'];
+const TABS = ['plan', 'landscape', 'accuracy', 'runs', 'sweeps'];
 
 function showGlobalError(message) {
   const el = document.getElementById('global-error');
@@ -27,8 +29,10 @@ window.addEventListener('unhandledrejection', (ev) => {
 
 function parseRoute() {
   const h = decodeURIComponent(window.location.hash.replace(/^#\/?/, ''));
-  const [tab, id] = h.split('/');
+  const [tab, id, rest] = h.split('/');
+  if (tab === 'runs' && id === 'compare') return { tab: 'runs', compare: (rest || '').split(',').filter(Boolean) };
   if (tab === 'runs' && id) return { tab: 'runs', runId: id };
+  if (tab === 'sweeps' && id) return { tab: 'sweeps', sweepId: id };
   return { tab: TABS.includes(tab) ? tab : 'plan' };
 }
 
@@ -105,11 +109,14 @@ async function showServerInfo() {
 
 function main() {
   const runs = new RunsView({ navigate });
+  const sweeps = new SweepsView({ navigate, runs });
+  runs.sweeps = sweeps;
   views = {
     plan: new PlanView({ navigate, runs }),
     landscape: new LandscapeView(),
     accuracy: new AccuracyView(),
     runs,
+    sweeps,
   };
   Promise.all(Object.values(views).map((v) => v.ready)).then(() => { document.body.dataset.ready = 'true'; });
   setupTabs();

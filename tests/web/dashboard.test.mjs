@@ -140,11 +140,11 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assert.equal(await page.isVisible('#panel-landscape'), true);
     assert.equal(await page.isVisible('#panel-plan'), false);
     await page.keyboard.press('End');
-    await selected('tab-runs');
+    await selected('tab-sweeps');
     await page.keyboard.press('Home');
     await selected('tab-plan');
     await page.keyboard.press('ArrowLeft');
-    await selected('tab-runs');
+    await selected('tab-sweeps');
     await page.keyboard.press('ArrowRight');
     await selected('tab-plan');
     // Every visible input has a label.
@@ -843,6 +843,109 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     close(Math.max(...runDisk.x), req.constraints.keep_out[0].center[0] + req.constraints.keep_out[0].radius, 'the run figure\'s disk');
     await shot('run-keep-out.png');
     assertClean('keep-out');
+  });
+
+  test('a sweep is made from a run\'s set-up over two axes, drawn against its grid, and deleted', { timeout: 500_000 }, async () => {
+    phase = 'sweep';
+    // A small run of the paper's preset, from the form.
+    await page.click('#tab-runs');
+    await page.locator('#run-form .field[data-path="/preset#choice"] select').selectOption('kouw2024');
+    await page.getByLabel('Name', { exact: true }).fill('sweep base');
+    await page.getByLabel('Repetitions per agent').fill('2');
+    await page.getByLabel('Steps per trajectory').fill('3');
+    await page.locator('#run-form .field[data-path="/agents"]').getByLabel('EFER').uncheck();
+    await page.click('#run-submit');
+    const card = page.locator('.progress-card').first();
+    await card.waitFor();
+    const runId = await card.getAttribute('data-run-id');
+    await page.waitForFunction((id) => {
+      const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
+      return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
+    }, runId, { timeout: 300_000, polling: 200 });
+    await card.getByRole('link', { name: 'Open' }).click();
+    await page.waitForFunction(() => document.querySelectorAll('#run-summary-table tbody tr[data-agent]').length === 2);
+    // Its page hands its normalised config to the Sweeps view.
+    await page.click('#run-sweep');
+    await page.waitForFunction(() => window.location.hash === '#sweeps');
+    await page.waitForFunction(() => /^given$/.test(document.getElementById('sweep-base').value) && document.querySelectorAll('#sweep-paths option').length > 10);
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(runId)}`)).body;
+    const offered = await page.$$eval('#sweep-paths option', (os) => os.map((o) => o.value));
+    assert.ok(offered.includes('/scenario/horizon') && offered.includes('/scenario/model/sensor/R/0/0'), JSON.stringify(offered.slice(0, 20)));
+    assert.equal(offered.length, JSON.stringify(run.config).match(/-?\d+(\.\d+)?([eE][-+]?\d+)?(?=[,\]}])/g).length, 'every number of the config is offered');
+    await page.getByLabel('Sweep name').fill('horizon and noise');
+    await page.getByLabel('Field of axis 1').selectOption('/scenario/horizon');
+    await page.getByLabel('Values of axis 1 (comma-separated)').fill('2, 0');
+    await page.click('#sweep-add-axis');
+    await page.getByLabel('Field of axis 2').selectOption('/scenario/model/sensor/R/0/0');
+    await page.getByLabel('Values of axis 2 given as').selectOption('linspace');
+    await page.getByLabel('From (axis 2)').fill('1e-6');
+    await page.getByLabel('To (axis 2)').fill('1e-4');
+    await page.getByLabel('Points (axis 2)').fill('2');
+    assert.match(await page.innerText('#sweep-points'), /^4 grid points/);
+    // A horizon of 0 makes no valid run: the server says so at that value, next to the axis.
+    phase = 'sweep-422';
+    await page.click('#sweep-submit');
+    await page.waitForFunction(() => document.querySelector('.axis-card[data-axis="0"]').classList.contains('has-error'));
+    assert.match(await page.innerText('.axis-card[data-axis="0"] .axis-error'), /\/grid\/0\/values\/1/);
+    phase = 'sweep';
+    await page.getByLabel('Values of axis 1 (comma-separated)').fill('2, 4');
+    await page.click('#sweep-submit');
+    await page.waitForFunction(() => /^#sweeps\/./.test(window.location.hash));
+    const sweepId = decodeURIComponent((await page.evaluate(() => window.location.hash)).split('/')[1]);
+    // Every point's run ends; the page follows.
+    await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 4
+      && [...document.querySelectorAll('#sweep-table tbody tr')].every((tr) => /done/.test(tr.innerText)), null, { timeout: 400_000, polling: 500 });
+    const sweep = (await apiJson(base, 'GET', `v1/sweeps/${encodeURIComponent(sweepId)}`)).body;
+    assert.deepEqual(sweep.grid.map((g) => g.path), ['/scenario/horizon', '/scenario/model/sensor/R/0/0']);
+    assert.deepEqual(sweep.grid[1].values, [1e-6, 1e-4]);
+    assert.equal(sweep.points.length, 4);
+    await page.waitForFunction(() => (document.getElementById('sweep-plot').data || []).filter((t) => t.meta && t.meta.kind === 'sweep-heatmap').length === 2);
+    // The table: per point its values, its run, and the metric the server summarised.
+    for (const p of sweep.points) {
+      const row = page.locator(`#sweep-table tbody tr[data-point="${p.index}"]`);
+      assert.equal(await row.locator('td[data-axis="0"]').innerText(), String(p.values[0]));
+      assert.equal(await row.getByRole('link').getAttribute('href'), `#runs/${p.run}`);
+      for (const agent of ['EFE1', 'EFE2']) close(Number(await row.locator(`td[data-agent="${agent}"]`).getAttribute('data-value')), p.summary[agent].final_distance_mean, `point ${p.index} ${agent}`);
+    }
+    // The heat map of each agent holds the summaries at their grid cells.
+    const heat = (await plotData('sweep-plot')).filter((t) => t.meta && t.meta.kind === 'sweep-heatmap');
+    for (const t of heat) {
+      for (const p of sweep.points) {
+        const i = sweep.grid[0].values.indexOf(p.values[0]);
+        const j = sweep.grid[1].values.indexOf(p.values[1]);
+        close(t.z[j][i], p.summary[t.meta.agent].final_distance_mean, `heat map ${t.meta.agent} at ${p.values}`);
+      }
+    }
+    await shot('sweep-heatmap.png');
+    // Lines against the horizon, one per agent and noise level, with standard-error bars.
+    await page.selectOption('#sweep-metric', 'min_station_distance_mean');
+    await page.selectOption('#sweep-figure', 'lines:0');
+    await page.waitForFunction(() => (document.getElementById('sweep-plot').data || []).filter((t) => t.meta && t.meta.kind === 'sweep-line').length === 4);
+    for (const t of (await plotData('sweep-plot')).filter((d) => d.meta && d.meta.kind === 'sweep-line')) {
+      const pts = sweep.points.filter((p) => p.values[1] === t.meta.others[0]).sort((a, b) => a.values[0] - b.values[0]);
+      assert.deepEqual(t.x, pts.map((p) => p.values[0]));
+      closeArrays(t.y, pts.map((p) => p.summary[t.meta.agent].min_station_distance_mean), `${t.name} line`);
+      closeArrays(t.error_y.array, pts.map((p) => p.summary[t.meta.agent].min_station_distance_se), `${t.name} error bars`);
+    }
+    await shot('sweep.png');
+    // The list shows it; a run link opens the point's run.
+    await page.click('#sweep-detail-view .back-link');
+    await page.waitForFunction((id) => document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
+    assert.match(await page.innerText(`#sweeps-table tbody tr[data-sweep-id="${sweepId}"]`), /horizon and noise[\s\S]*\b4\b/);
+    assert.match(await page.innerText('#sweeps-page'), /page 1 of 1 \(1 sweeps\)/);
+    await page.click(`#sweeps-table tbody tr[data-sweep-id="${sweepId}"] a.button`);
+    await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 4);
+    // Delete with confirmation: the sweep and its runs go.
+    await page.click('#sweep-delete');
+    await page.locator('#confirm-dialog').waitFor({ state: 'visible' });
+    assert.match(await page.innerText('#confirm-title'), /Delete sweep/);
+    await page.click('#confirm-ok');
+    await page.waitForFunction(() => window.location.hash === '#sweeps');
+    assert.equal((await apiJson(base, 'GET', `v1/sweeps/${encodeURIComponent(sweepId)}`)).status, 404);
+    for (const p of sweep.points) assert.equal((await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(p.run)}`)).status, 404, `run ${p.run} removed`);
+    await page.waitForFunction((id) => !document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
+    await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(runId)}`);
+    assertClean('sweep');
   });
 
   test('the Accuracy view shows the moments of /v1/moments side by side and the error map', { timeout: 300_000 }, async () => {

@@ -408,6 +408,7 @@ export class RunDetail {
     if (!state) return;
     const dialog = $('confirm-dialog');
     const name = state.run ? runName(state.run) : state.id;
+    $('confirm-title').textContent = 'Delete run?';
     $('confirm-text').textContent = `Delete the run "${name}" (${state.id}) with all its stored trajectories? A running run is cancelled. This cannot be undone.`;
     const onClose = async () => {
       dialog.removeEventListener('close', onClose);

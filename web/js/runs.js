@@ -11,6 +11,7 @@ import { resizeWithin } from './plots.js';
 import { paperRunRequest } from './presets.js';
 import { RunDetail } from './run-detail.js';
 import { RunList } from './run-list.js';
+import { runName, shortId } from './run-data.js';
 
 export { METRICS, summaryEntries, runAgents } from './run-data.js';
 
@@ -23,6 +24,17 @@ export class RunsView {
     this.ready = loadCapabilities().then((caps) => {
       this.list = new RunList({ caps, initial: paperRunRequest() });
       this.detail = new RunDetail({ caps, navigate, list: this.list });
+      // Into the Sweeps view with a base set-up: the form's, or the open run's config.
+      document.getElementById('run-to-sweep').addEventListener('click', () => {
+        if (this.sweeps) this.sweeps.baseChoice = 'form';
+        this.navigate('#sweeps');
+      });
+      document.getElementById('run-sweep').addEventListener('click', () => {
+        const run = this.detail.current && this.detail.current.run;
+        if (!run || !this.sweeps) return;
+        this.sweeps.useBase(run.config, `this run: ${runName(run)} (${shortId(run.id)})`);
+        this.navigate('#sweeps');
+      });
       if (this.pendingRoute) this.show(this.pendingRoute);
     }).catch((err) => {
       document.getElementById('run-status').textContent = `Could not load the server's capabilities: ${describeError(err)}`;
