@@ -948,6 +948,74 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assertClean('sweep');
   });
 
+  test('two runs ticked in the list are compared: summaries side by side, mean paths on one figure, config differences', { timeout: 400_000 }, async () => {
+    phase = 'compare';
+    const common = { preset: 'kouw2024', agents: ['EFE1', 'EFE2'], repetitions: 2 };
+    const made = [];
+    for (const [name, extra] of [['compare A', { seed: 1, scenario: { steps: 3, horizon: 3 } }],
+      ['compare B', { seed: 2, scenario: { steps: 3, horizon: 5, constraints: { keep_out: [{ center: [0.5, 0], radius: 0.2 }], max_probability: 0.2 } } }]]) {
+      const r = await apiJson(base, 'POST', 'v1/runs', { name, ...common, ...extra });
+      assert.equal(r.status, 202, JSON.stringify(r.body));
+      made.push(r.body.id);
+    }
+    const deadline = Date.now() + 300_000;
+    for (const id of made) {
+      for (;;) {
+        const r = await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`);
+        if (['done', 'failed', 'cancelled'].includes(r.body.status)) { assert.equal(r.body.status, 'done'); break; }
+        assert.ok(Date.now() < deadline, `run ${id} did not end`);
+        await new Promise((res) => setTimeout(res, 200));
+      }
+    }
+    const runs = await Promise.all(made.map(async (id) => (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`)).body));
+    await page.goto(`${base}/#runs`);
+    await page.waitForFunction((ids) => ids.every((id) => document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(id)}"]`)), made);
+    assert.equal(await page.isDisabled('#runs-compare'), true);
+    await page.getByLabel(/^Compare run compare A/).check();
+    assert.equal(await page.isDisabled('#runs-compare'), true, 'one run is no comparison');
+    await page.getByLabel(/^Compare run compare B/).check();
+    assert.equal(await page.innerText('#runs-compare'), 'Compare selected (2)');
+    await page.click('#runs-compare');
+    await page.waitForFunction(() => /^#runs\/compare\//.test(window.location.hash));
+    await page.waitForFunction(() => document.querySelectorAll('#compare-table tbody tr').length === 4);
+    for (const run of runs) {
+      for (const [agent, stats] of Object.entries(run.summary)) {
+        for (const metric of METRICS) {
+          close(Number(await page.getAttribute(`#compare-table tr[data-agent="${agent}"][data-run="${run.id}"] td[data-metric="${metric}"]`, 'data-value')), stats[metric], `${run.name} ${agent} ${metric}`);
+        }
+      }
+    }
+    // Run B has keep-out disks: its collision fractions are in the table.
+    for (const [agent, stats] of Object.entries(runs[1].summary)) {
+      close(Number(await page.getAttribute(`#compare-table tr[data-agent="${agent}"][data-run="${runs[1].id}"] td[data-metric="collision_fraction"]`, 'data-value')), stats.collision_fraction, `${agent} collisions`);
+    }
+    const fig = await plotData('compare-plot');
+    const means = fig.filter((d) => d.meta && d.meta.kind === 'compare-mean');
+    assert.equal(means.length, 4);
+    for (const t of means) {
+      const run = runs.find((r) => r.id === t.meta.run);
+      const tj = run.summary[t.meta.agent].trajectory;
+      closeArrays(t.x, tj.true_mean.map((p) => p[0]), `${run.name} ${t.meta.agent} x1`);
+      closeArrays(t.y, tj.true_mean.map((p) => p[1]), `${run.name} ${t.meta.agent} x2`);
+      assert.equal(t.line.color, AGENT_COLORS[t.meta.agent]);
+    }
+    assert.equal(new Set(means.map((t) => t.line.dash)).size, 2, 'one line style per run');
+    assert.ok(fig.some((d) => d.meta && d.meta.kind === 'keep_out' && d.meta.run === runs[1].id), 'run B\'s disk is drawn');
+    assert.ok(fig.some((d) => d.meta && d.meta.kind === 'goal'), 'the goal is marked');
+    // The differences: the name, the seed, the horizon and the disks; not the steps.
+    const diff = await page.$$eval('#compare-diff tbody tr', (trs) => trs.map((tr) => [tr.dataset.path, ...[...tr.querySelectorAll('td')].map((td) => td.textContent)]));
+    const byPath = Object.fromEntries(diff.map(([p, ...v]) => [p, v]));
+    assert.deepEqual(byPath['/seed'], ['1', '2']);
+    assert.deepEqual(byPath['/scenario/horizon'], ['3', '5']);
+    assert.deepEqual(byPath['/name'], ['compare A', 'compare B']);
+    assert.deepEqual(byPath['/scenario/constraints/keep_out/0/radius'], ['(absent)', '0.2']);
+    assert.equal(byPath['/scenario/steps'], undefined);
+    assert.equal(byPath['/scenario/model/sensor/R/0/0'], undefined);
+    await shot('compare.png');
+    for (const id of made) await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(id)}`);
+    assertClean('compare');
+  });
+
   test('the Accuracy view shows the moments of /v1/moments side by side and the error map', { timeout: 300_000 }, async () => {
     phase = 'accuracy';
     await page.click('#tab-accuracy');

@@ -93,6 +93,8 @@ export class RunList {
     this.tracked = new Map();   // run id -> progress card state
     this.details = new Map();   // run id -> its record, once it ended
     this.etas = new Map();      // run id -> its time-left estimate
+    this.selected = new Map();  // run id -> name, chosen for comparison (kept across pages)
+    this.compareButton = document.getElementById('runs-compare');
 
     const fit = (r) => { if (r.scenario && r.scenario.model && r.scenario.model.dynamics) fitDimensions(r, caps, RUN_PATHS); };
     const custom = (r) => r.preset === undefined;
@@ -255,6 +257,18 @@ export class RunList {
     for (const run of runs) {
       const tr = document.createElement('tr');
       tr.dataset.runId = String(run.id);
+      const pick = document.createElement('td');
+      const box = document.createElement('input');
+      box.type = 'checkbox';
+      box.className = 'compare-pick';
+      box.checked = this.selected.has(run.id);
+      box.setAttribute('aria-label', `Compare run ${runName(run)} (${shortId(run.id)})`);
+      box.addEventListener('change', () => {
+        if (box.checked) this.selected.set(run.id, runName(run)); else this.selected.delete(run.id);
+        this.updateCompare();
+      });
+      pick.append(box);
+      tr.append(pick);
       const name = document.createElement('th');
       name.scope = 'row';
       const link = document.createElement('a');
@@ -304,12 +318,22 @@ export class RunList {
       td(open, 'actions');
       this.tableBody.append(tr);
     }
+    this.updateCompare();
     const page = Math.floor(this.offset / PAGE) + 1;
     const pages = this.total !== null ? Math.max(1, Math.ceil(this.total / PAGE)) : null;
     this.pageLabel.textContent = pages ? `page ${page} of ${pages} (${this.total} runs)` : `page ${page}`;
     this.prev.disabled = this.offset === 0;
     this.next.disabled = this.total !== null ? this.offset + PAGE >= this.total : runs.length < PAGE;
   }
+
+  updateCompare() {
+    const n = this.selected.size;
+    this.compareButton.disabled = n < 2;
+    this.compareButton.textContent = n ? `Compare selected (${n})` : 'Compare selected';
+    this.compareButton.title = n < 2 ? 'Tick two or more runs to compare them' : [...this.selected.values()].join(', ');
+  }
+
+  compareHash() { return `#runs/compare/${[...this.selected.keys()].map(encodeURIComponent).join(',')}`; }
 
   async start() {
     const request = this.form.value();
@@ -397,5 +421,6 @@ export class RunList {
   forget(id) {
     const entry = this.tracked.get(id);
     if (entry) { entry.stopped = true; clearTimeout(entry.timer); entry.card.remove(); this.tracked.delete(id); }
+    this.selected.delete(id);
   }
 }

@@ -10,6 +10,7 @@ import { loadCapabilities } from './capabilities.js';
 import { resizeWithin } from './plots.js';
 import { paperRunRequest } from './presets.js';
 import { RunDetail } from './run-detail.js';
+import { RunCompare } from './run-compare.js';
 import { RunList } from './run-list.js';
 import { runName, shortId } from './run-data.js';
 
@@ -20,10 +21,13 @@ export class RunsView {
     this.navigate = navigate;
     this.listView = document.getElementById('runs-list-view');
     this.detailView = document.getElementById('run-detail-view');
+    this.compareView = document.getElementById('run-compare-view');
     this.pendingRoute = null;
     this.ready = loadCapabilities().then((caps) => {
       this.list = new RunList({ caps, initial: paperRunRequest() });
       this.detail = new RunDetail({ caps, navigate, list: this.list });
+      this.compare = new RunCompare({ caps });
+      document.getElementById('runs-compare').addEventListener('click', () => this.navigate(this.list.compareHash()));
       // Into the Sweeps view with a base set-up: the form's, or the open run's config.
       document.getElementById('run-to-sweep').addEventListener('click', () => {
         if (this.sweeps) this.sweeps.baseChoice = 'form';
@@ -51,14 +55,23 @@ export class RunsView {
   show(route) {
     if (!this.list) { this.pendingRoute = route || {}; return; }
     this.list.active = true;
-    if (route && route.runId) {
+    if (route && route.compare) {
+      this.list.stop();
+      this.detail.close();
+      this.listView.hidden = true;
+      this.detailView.hidden = true;
+      this.compareView.hidden = false;
+      this.compare.open(route.compare);
+    } else if (route && route.runId) {
       this.list.stop();
       this.listView.hidden = true;
+      this.compareView.hidden = true;
       this.detailView.hidden = false;
       this.detail.open(route.runId);
     } else {
       this.detail.close();
       this.detailView.hidden = true;
+      this.compareView.hidden = true;
       this.listView.hidden = false;
       this.list.load();
       resizeWithin(this.listView);
