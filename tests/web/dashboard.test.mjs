@@ -1016,6 +1016,67 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assertClean('compare');
   });
 
+  test('a 3-D set-up of the Runs form plots every position component, marks the goal, and its figures export as PNG, SVG and CSV', { timeout: 400_000 }, async () => {
+    phase = '3d-run';
+    await page.goto(`${base}/#runs`);
+    await page.waitForFunction(() => document.body.dataset.ready === 'true');
+    const form = page.locator('#run-form');
+    await form.locator('.field[data-path="/preset#choice"] select').selectOption('custom');
+    await form.locator('.field[data-path="/scenario/model/dynamics#choice"] select').selectOption('double_integrator_3d');
+    await form.locator('.field[data-path="/scenario/model/sensor/type"] select').selectOption('range_bearing_elevation');
+    await page.getByLabel('Name', { exact: true }).fill('3-D run');
+    await page.getByLabel('Repetitions per agent').fill('2');
+    await page.getByLabel('Steps per trajectory').fill('3');
+    const agents = form.locator('.field[data-path="/agents"]');
+    for (const a of ['EFE1', 'EFER']) if (await agents.getByLabel(a).isChecked()) await agents.getByLabel(a).uncheck();
+    if (!(await agents.getByLabel('EFE2').isChecked())) await agents.getByLabel('EFE2').check();
+    const request = JSON.parse(await page.inputValue('#run-raw'));
+    assert.equal(request.scenario.initial_state.length, 6);
+    assert.equal(request.scenario.model.sensor.R.length, 3, 'R is 3 x 3 for range, azimuth, elevation');
+    assert.equal(request.scenario.goal.cov.length, 3);
+    await page.click('#run-submit');
+    const card = page.locator('.progress-card').first();
+    await card.waitFor();
+    const runId = await card.getAttribute('data-run-id');
+    await page.waitForFunction((id) => {
+      const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
+      return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
+    }, runId, { timeout: 300_000, polling: 200 });
+    assert.equal(await card.getAttribute('data-status'), 'done', await card.innerText());
+    await card.getByRole('link', { name: 'Open' }).click();
+    await page.waitForFunction(() => (document.getElementById('run-time-plot').data || []).some((t) => t.meta && t.meta.kind === 'time-mean' && t.meta.component === 2));
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(runId)}`)).body;
+    const tj = run.summary.EFE2.trajectory;
+    const time = await plotData('run-time-plot');
+    for (const c of [0, 1, 2]) {
+      const t = time.find((d) => d.meta && d.meta.kind === 'time-mean' && d.meta.component === c);
+      closeArrays(t.y, tj.true_mean.map((p) => p[c]), `x${c + 1} per step`);
+    }
+    await shot('run-3d.png');
+    const titles = await page.evaluate(() => {
+      const gd = document.getElementById('run-time-plot');
+      return [gd._fullLayout.yaxis.title.text, gd._fullLayout.yaxis2.title.text, gd._fullLayout.yaxis3.title.text];
+    });
+    assert.deepEqual(titles, ['x1', 'x2', 'x3']);
+    const fig = await plotData('run-plot');
+    const goal = fig.find((d) => d.meta && d.meta.kind === 'goal');
+    assert.deepEqual([goal.x[0], goal.y[0]], run.config.scenario.goal_position.slice(0, 2));
+    // Exports from the mode bar: PNG and SVG made in the browser, the data as CSV; nothing that uploads.
+    await page.hover('#run-time-plot');
+    const buttons = await page.$$eval('#run-time-plot .modebar-btn', (bs) => bs.map((b) => b.getAttribute('data-title')));
+    assert.ok(!buttons.some((t) => /cloud|chart studio|share|edit in/i.test(t || '')), JSON.stringify(buttons));
+    const png = page.locator('#run-time-plot .modebar-btn[data-title="Download plot as a PNG"]');
+    const [pngFile] = await Promise.all([page.waitForEvent('download'), png.click()]);
+    assert.deepEqual([...readFileSync(await pngFile.path()).subarray(0, 4)], [0x89, 0x50, 0x4e, 0x47], 'a PNG file');
+    const [svgFile] = await Promise.all([page.waitForEvent('download'), page.click('#run-time-plot .modebar-btn[data-title="Download as SVG"]')]);
+    assert.match(readFileSync(await svgFile.path(), 'utf8').slice(0, 400), /<svg/);
+    const [csvFile] = await Promise.all([page.waitForEvent('download'), page.click('#run-time-plot .modebar-btn[data-title="Download the data as CSV"]')]);
+    const rows = readFileSync(await csvFile.path(), 'utf8').trim().split('\n').filter((l) => l.includes('time-mean'));
+    assert.equal(rows.length, 3 * tj.true_mean.length, 'every component of every step');
+    await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(runId)}`);
+    assertClean('3d-run');
+  });
+
   test('the Accuracy view shows the moments of /v1/moments side by side and the error map', { timeout: 300_000 }, async () => {
     phase = 'accuracy';
     await page.click('#tab-accuracy');

@@ -110,7 +110,7 @@ export class RunDetail {
     const model = runScenario(run).model;
     const pos = this.caps.layout(model && model.dynamics).position;
     const labels = this.caps.stateLabels(model && model.dynamics);
-    return { pos, labels: [labels[pos[0]], labels[pos[1]]], all: labels };
+    return { pos, labels: [labels[pos[0]], labels[pos[1]]], positions: pos.map((i) => labels[i]), all: labels };
   }
 
   renderMeta(run) {
@@ -298,7 +298,7 @@ export class RunDetail {
       }
     }
     drawFigure3($('run-plot'), { series: state.series, reps, markers, labels, allReps: which === 'all' });
-    drawTimePlot($('run-time-plot'), state.series, labels);
+    drawTimePlot($('run-time-plot'), state.series, this.layoutOf(run).positions);
   }
 
   // ---- playback of one repetition ----

@@ -10,9 +10,11 @@ import { goalPosition, stationsOf } from './model.js';
 import { axis, baseLayout, draw, keepOutTraces, pointTrace, stationTrace } from './plots.js';
 import { block } from './plan.js';
 
-const pos2 = (row) => [row[0], row[1]];
+// Rows keep every position component (x1, x2 and x3 of a 3-D state): the
+// planar figures draw the first two, the time plot all of them.
+const posAll = (row) => row.slice();
 // Standard errors may be null where they are undefined (a single repetition).
-const se2 = (row) => pos2(row).map((v) => (typeof v === 'number' && Number.isFinite(v) ? v : 0));
+const seAll = (row) => row.map((v) => (typeof v === 'number' && Number.isFinite(v) ? v : 0));
 
 // Figure 3's series per agent from the summary's trajectory block, or null
 // when a summary lacks it.
@@ -21,7 +23,7 @@ export function seriesFromSummary(entries) {
   for (const { name, stats } of entries) {
     const tj = stats.trajectory;
     if (!tj || !Array.isArray(tj.true_mean) || !Array.isArray(tj.true_se) || !Array.isArray(tj.estimate_mean)) return null;
-    out.push({ name, trueMean: tj.true_mean.map(pos2), trueSe: tj.true_se.map(se2), estMean: tj.estimate_mean.map(pos2), source: 'summary' });
+    out.push({ name, trueMean: tj.true_mean.map(posAll), trueSe: tj.true_se.map(seAll), estMean: tj.estimate_mean.map(posAll), source: 'summary' });
   }
   return out;
 }
@@ -30,15 +32,15 @@ export function seriesFromSummary(entries) {
 // the repetitions that ran every step, as the server's summary does.
 export function seriesFromTrials(agents, trials, pos) {
   const out = [];
-  const at = (row) => [row[pos[0]], row[pos[1]]];
+  const at = (row) => pos.map((i) => row[i]);
   for (const name of agents) {
     const all = trials.filter((t) => t.agent === name);
     const longest = Math.max(0, ...all.map((t) => (t.true_states || []).length));
     const complete = all.filter((t) => (t.true_states || []).length === longest && !(t.status && t.status.ok === false));
     const mine = complete.length ? complete : all;
     if (!mine.length) continue;
-    const truth = meanAndSe(mine.map((t) => t.true_states.map(at)));
-    const est = meanAndSe(mine.map((t) => (t.estimates || []).map((e) => at(e.mean))));
+    const truth = meanAndSe(mine.map((t) => t.true_states.map(at)), pos.length);
+    const est = meanAndSe(mine.map((t) => (t.estimates || []).map((e) => at(e.mean))), pos.length);
     out.push({ name, trueMean: truth.mean, trueSe: truth.se, estMean: est.mean, source: 'trajectories' });
   }
   return out;
@@ -74,9 +76,9 @@ export function drawFigure3(el, { series, reps = [], markers, labels, allReps })
     });
     traces.push({
       type: 'scatter', mode: 'lines+markers', name: `${s.name} mean true`, legendgroup: s.name,
-      x: s.trueMean.map((p) => p[0]), y: s.trueMean.map((p) => p[1]), customdata: s.trueMean.map((_, t) => t),
+      x: s.trueMean.map((p) => p[0]), y: s.trueMean.map((p) => p[1]), customdata: s.trueMean.map((p, t) => [t, ...p.slice(2)]),
       line: { color, width: 2.5 }, marker: { size: 4, color },
-      hovertemplate: `${s.name} mean true, step %{customdata}: (%{x:.4g}, %{y:.4g})<extra></extra>`,
+      hovertemplate: `${s.name} mean true, step %{customdata[0]}: (%{x:.4g}, %{y:.4g}${(s.trueMean[0] || []).slice(2).map((_, i) => `, %{customdata[${i + 1}]:.4g}`).join('')})<extra></extra>`,
       meta: { kind: 'mean-true', agent: s.name, source: s.source },
     });
     traces.push({
@@ -96,13 +98,15 @@ export function drawFigure3(el, { series, reps = [], markers, labels, allReps })
   }));
 }
 
+// Every position component against the step, one panel each.
 export function drawTimePlot(el, series, labels) {
   const tt = [];
+  const dims = Math.max(2, ...series.map((s) => (s.trueMean[0] || []).length));
   for (const s of series) {
     const color = agentColor(s.name);
     const steps = s.trueMean.map((_, t) => t);
-    for (const c of [0, 1]) {
-      const yaxis = c === 0 ? 'y' : 'y2';
+    for (let c = 0; c < dims; c++) {
+      const yaxis = c === 0 ? 'y' : `y${c + 1}`;
       const up = s.trueMean.map((p, t) => p[c] + s.trueSe[t][c]);
       const lo = s.trueMean.map((p, t) => p[c] - s.trueSe[t][c]);
       tt.push({
@@ -118,14 +122,19 @@ export function drawTimePlot(el, series, labels) {
       });
     }
   }
-  draw(el, tt, baseLayout({
+  const gap = 0.12 / (dims - 1);
+  const h = (1 - gap * (dims - 1)) / dims;
+  const layout = baseLayout({
     title: { text: 'Mean true position per step', x: 0.02, font: { size: 14 } },
-    xaxis: axis('step', { anchor: 'y2' }),
-    yaxis: axis(labels[0], { domain: [0.56, 1], anchor: 'x' }),
-    yaxis2: axis(labels[1], { domain: [0, 0.44], anchor: 'x' }),
+    xaxis: axis('step', { anchor: `y${dims}`, ...(series.some((q) => q.trueMean.length > 16) ? {} : { dtick: 1 }) }),
     legend: { orientation: 'h', x: 0, y: 1.0, yanchor: 'bottom', font: { size: 11 } },
     margin: { l: 56, r: 8, t: 56, b: 40 },
-  }));
+  });
+  for (let c = 0; c < dims; c++) {
+    const top = 1 - c * (h + gap);
+    layout[c === 0 ? 'yaxis' : `yaxis${c + 1}`] = axis(labels[c] || `x${c + 1}`, { domain: [Math.max(0, top - h), top], anchor: 'x' });
+  }
+  draw(el, tt, layout);
 }
 
 // One repetition at step t.
