@@ -831,6 +831,7 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     for (const [agent, h] of Object.entries(list.headline)) {
       assert.equal(typeof h.collision_fraction, 'number', `${agent}: the headline carries the collision fraction`);
       close(Number(await page.getAttribute(`#runs-table tr[data-run-id="${runId}"] .headline div[data-agent="${agent}"] .collision`, 'data-value')), h.collision_fraction, `${agent} headline collisions`);
+      close(Number(await page.getAttribute(`#runs-table tr[data-run-id="${runId}"] .headline div[data-agent="${agent}"] .final`, 'data-value')), h.final_distance_mean, `${agent} headline final distance`);
       close(h.collision_fraction, run.summary[agent].collision_fraction, `${agent} headline = summary`);
     }
     await card.getByRole('link', { name: 'Open' }).click();

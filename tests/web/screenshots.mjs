@@ -62,6 +62,20 @@ async function main() {
   }
   await shot('dashboard-plan.png');
 
+  // Plan with a keep-out disk beside the station: ET2 and ET1 plan around it.
+  await page.click('#plan-clear');
+  const disks = page.locator('#plan-form .field[data-path="/constraints/keep_out"]');
+  await disks.getByRole('button', { name: 'Add a keep-out disk' }).click();
+  await disks.locator('textarea').fill('0.4 0 0.25');
+  await page.locator('#plan-form').getByLabel(/Maximum probability of being in a disk/).fill('0.2');
+  n = 0;
+  for (const a of ['ET2', 'ET1']) {
+    await approx.selectOption(a);
+    await page.click('#plan-submit');
+    await waitPlot(page, 'plan-plot', 'plan-means', ++n);
+  }
+  await shot('dashboard-keep-out.png');
+
   // Landscape: Figure 2.
   await page.click('#tab-landscape');
   await page.click('#landscape-submit');
@@ -93,7 +107,6 @@ async function main() {
   }, id, { timeout: 600_000, polling: 500 });
   await page.click('#runs-refresh');
   await page.waitForFunction(() => /done/.test((document.querySelector('#runs-table tbody tr') || {}).innerText || ''));
-  await shot('dashboard-runs.png');
   await card.getByRole('link', { name: 'Open' }).click();
   await waitPlot(page, 'run-plot', 'mean-true', 3);
   await shot('dashboard-run.png');
@@ -105,6 +118,56 @@ async function main() {
   await page.locator('#run-playback').scrollIntoViewIfNeeded();
   await page.locator('.playback').screenshot({ path: path.join(out, 'dashboard-playback.png') });
   console.log(`wrote ${path.join(out, 'dashboard-playback.png')}`);
+
+  // A sweep of that run's set-up: horizon x measurement noise.
+  await page.click('#run-sweep');
+  await page.waitForFunction(() => document.getElementById('sweep-base').value === 'given' && document.querySelectorAll('#sweep-paths option').length > 10);
+  await page.getByLabel('Sweep name').fill('horizon and range noise');
+  await page.getByLabel('Field of axis 1').selectOption('/scenario/horizon');
+  await page.getByLabel('Values of axis 1 (comma-separated)').fill('2, 5, 8');
+  await page.click('#sweep-add-axis');
+  await page.getByLabel('Field of axis 2').selectOption('/scenario/model/sensor/R/0/0');
+  await page.getByLabel('Values of axis 2 given as').selectOption('linspace');
+  await page.getByLabel('From (axis 2)').fill('1e-6');
+  await page.getByLabel('To (axis 2)').fill('0.01');
+  await page.getByLabel('Points (axis 2)').fill('3');
+  await page.click('#sweep-submit');
+  await page.waitForFunction(() => /^#sweeps\/./.test(window.location.hash));
+  await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 9
+    && [...document.querySelectorAll('#sweep-table tbody tr')].every((tr) => /done/.test(tr.innerText)), null, { timeout: 600_000, polling: 1000 });
+  await waitPlot(page, 'sweep-plot', 'sweep-heatmap', 3);
+  await shot('dashboard-sweep.png', true);
+  await page.selectOption('#sweep-metric', 'min_station_distance_mean');
+  await page.selectOption('#sweep-figure', 'lines:0');
+  await waitPlot(page, 'sweep-plot', 'sweep-line', 9);
+  await page.locator('#sweep-plot').screenshot({ path: path.join(out, 'dashboard-sweep-lines.png') });
+  console.log(`wrote ${path.join(out, 'dashboard-sweep-lines.png')}`);
+
+  // The same experiment with a keep-out disk at the station, compared with the first run.
+  await page.click('#tab-runs');
+  await page.waitForFunction(() => !document.getElementById('runs-list-view').hidden);
+  await page.locator('#run-form .field[data-path="/preset#choice"] select').selectOption('kouw2024');
+  await page.getByLabel('Name', { exact: true }).fill('kouw2024 with a keep-out disk');
+  const runDisks = page.locator('#run-form .field[data-path="/scenario/constraints/keep_out"]');
+  await runDisks.getByRole('button', { name: 'Add a keep-out disk' }).click();
+  await page.locator('#run-form').getByLabel(/Maximum probability of being in a disk/).fill('0.2');
+  await page.click('#run-submit');
+  const card2 = page.locator('.progress-card').first();
+  await page.waitForFunction((rid) => {
+    const c = document.querySelector('.progress-card');
+    return c && c.dataset.runId !== rid && ['done', 'failed', 'cancelled'].includes(c.dataset.status);
+  }, id, { timeout: 600_000, polling: 500 });
+  const id2 = await card2.getAttribute('data-run-id');
+  await page.click('#runs-refresh');
+  await page.waitForFunction((rid) => document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(rid)}"] .collision`), id2);
+  await page.check(`#runs-table tbody tr[data-run-id="${id2}"] input.compare-pick`);
+  await shot('dashboard-runs.png');
+  // The first run is a page older (the sweep's runs came in between); ticks stay across pages.
+  await page.click('#runs-next');
+  await page.check(`#runs-table tbody tr[data-run-id="${id}"] input.compare-pick`);
+  await page.click('#runs-compare');
+  await waitPlot(page, 'compare-plot', 'compare-mean', 6);
+  await shot('dashboard-compare.png', true);
   if (errors.length) throw new Error(`page errors: ${errors.join('; ')}`);
 }
 

@@ -54,22 +54,27 @@ export function statusBadge(status) {
 // collision fraction of a run with keep-out disks.
 export function headlineNode(headline) {
   const box = document.createElement('div');
+  box.className = 'headline';
   if (!headline || typeof headline !== 'object') { box.textContent = '—'; return box; }
   for (const [agent, h] of Object.entries(headline)) {
     if (!h || typeof h !== 'object') continue;
     const line = document.createElement('div');
     line.dataset.agent = agent;
     const pm = (m, se) => `${fmt(m, 3)}${typeof se === 'number' ? ` ± ${fmt(se, 2)}` : ''}`;
-    line.append(swatch(agent), ` ${agent}: final ${pm(h.final_distance_mean, h.final_distance_se)}`);
+    line.title = `${agent}: final distance to the goal ${pm(h.final_distance_mean, h.final_distance_se)}, closest approach to a station ${pm(h.min_station_distance_mean, h.min_station_distance_se)}${typeof h.collision_fraction === 'number' ? `, ${fmt(100 * h.collision_fraction, 3)} % of the repetitions entered a keep-out disk` : ''}`;
+    const final = document.createElement('span');
+    final.className = 'final';
+    final.dataset.value = String(h.final_distance_mean);
+    final.textContent = pm(h.final_distance_mean, h.final_distance_se);
     const rest = document.createElement('span');
     rest.className = 'muted';
-    rest.textContent = `, station ${pm(h.min_station_distance_mean, h.min_station_distance_se)}`;
-    line.append(rest);
+    rest.textContent = ` | ${pm(h.min_station_distance_mean, h.min_station_distance_se)}`;
+    line.append(swatch(agent), ` ${agent} `, final, rest);
     if (typeof h.collision_fraction === 'number') {
       const c = document.createElement('span');
       c.className = 'collision';
       c.dataset.value = String(h.collision_fraction);
-      c.textContent = `, collisions ${fmt(100 * h.collision_fraction, 3)} %`;
+      c.textContent = ` | ${fmt(100 * h.collision_fraction, 3)} % in`;
       line.append(c);
     }
     box.append(line);
@@ -290,9 +295,11 @@ export class RunList {
       };
       td(formatDate(run.created_at));
       td(statusBadge(run.status));
-      td('', 'agents').append(...agentTags(runAgents(run)));
+      // The summary's headline per agent once there is one, else the agents' names.
+      const agentsCell = td('', 'agents');
+      if (run.headline && typeof run.headline === 'object' && Object.keys(run.headline).length) agentsCell.append(headlineNode(run.headline));
+      else agentsCell.append(...agentTags(runAgents(run)));
       td(String(runReps(run)), 'num reps');
-      td(headlineNode(run.headline), 'headline');
       const { completed, total } = progressOf(run);
       const prog = document.createElement('progress');
       prog.max = Math.max(1, total);

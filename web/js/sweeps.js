@@ -569,14 +569,14 @@ export class SweepsView {
           texttemplate: '%{z:.3g}', hovertemplate: `${agent}<br>${shortPath(grid[0].path)} = %{x}<br>${shortPath(grid[1].path)} = %{y}<br>${label} %{z:.4g}<extra></extra>`,
           meta: { kind: 'sweep-heatmap', agent },
         });
-        layout[`xaxis${sx}`] = axis(grid[0].path, { type: 'category', domain: [i * (w + gap), i * (w + gap) + w], anchor: `y${sx}` });
-        layout[`yaxis${sx}`] = axis(i === 0 ? grid[1].path : '', { type: 'category', anchor: `x${sx}`, ...(i ? { showticklabels: true } : {}) });
+        layout[`xaxis${sx}`] = axis(shortPath(grid[0].path), { type: 'category', domain: [i * (w + gap), i * (w + gap) + w], anchor: `y${sx}` });
+        layout[`yaxis${sx}`] = axis(i === 0 ? shortPath(grid[1].path) : '', { type: 'category', anchor: `x${sx}`, ...(i ? { showticklabels: true } : {}) });
         layout.annotations.push({ text: `<b>${agent}</b>`, xref: 'paper', yref: 'paper', x: i * (w + gap) + w / 2, y: 1.02, xanchor: 'center', yanchor: 'bottom', showarrow: false, font: { color: agentColor(agent) } });
       });
       layout.title = { text: `${label} per grid point`, x: 0.02, font: { size: 15 } };
       layout.margin.t = 60;
       draw(el, traces, layout);
-      $('sweep-caption').textContent = `Each cell is the mean over the point's repetitions.${grid.length > 2 ? ' The other axes are at their first value.' : ''}`;
+      $('sweep-caption').textContent = `x: ${grid[0].path}, y: ${grid[1].path}; each cell is the mean over the point's repetitions.${grid.length > 2 ? ' The other axes are at their first value.' : ''}`;
       return;
     }
     const k = Number(fig.split(':')[1]) || 0;
