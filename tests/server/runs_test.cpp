@@ -314,5 +314,36 @@ TEST_F(Runs, FullQueueAnswers503AndDeleteRemovesAQueuedRun) {
   EXPECT_EQ(get_json(*server_, "/v1/runs")["total"], 1);
 }
 
+// The list's headline carries collision_fraction for a run with keep-out
+// disks (equal to its summary's), and no such key for a run without. A disk
+// around the true start is entered by every repetition at step 0: 1.
+TEST_F(Runs, ListHeadlineCarriesTheCollisionFractionOfAKeepOutRun) {
+  json guarded = run_request(3, 2, {"EFE1", "EFE2"});
+  guarded["scenario"]["constraints"] =
+      json{{"keep_out", json::array({json{{"center", {0.0, -1.0}}, {"radius", 0.5}}})},
+           {"max_probability", 0.2}};
+  const std::string with = submit(*server_, guarded);
+  const std::string without = submit(*server_, run_request(3, 2, {"EFE1"}));
+  const json a = wait_for(*server_, with, {"done", "failed"});
+  ASSERT_EQ(a["status"], "done") << a.dump();
+  ASSERT_EQ(wait_for(*server_, without, {"done", "failed"})["status"], "done");
+  const json list = get_json(*server_, "/v1/runs");
+  int seen = 0;
+  for (const json& item : list["runs"]) {
+    if (item["id"] == with) {
+      ++seen;
+      for (const char* agent : {"EFE1", "EFE2"}) {
+        ASSERT_TRUE(item["headline"][agent].contains("collision_fraction")) << item.dump();
+        EXPECT_EQ(item["headline"][agent]["collision_fraction"], a["summary"][agent]["collision_fraction"]);
+        EXPECT_EQ(item["headline"][agent]["collision_fraction"], 1.0);
+      }
+    } else if (item["id"] == without) {
+      ++seen;
+      EXPECT_FALSE(item["headline"]["EFE1"].contains("collision_fraction")) << item.dump();
+    }
+  }
+  EXPECT_EQ(seen, 2);
+}
+
 }  // namespace
 }  // namespace efeplan::test

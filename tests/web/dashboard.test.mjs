@@ -848,6 +848,15 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
 
   test('a sweep is made from a run\'s set-up over two axes, drawn against its grid, and deleted', { timeout: 500_000 }, async () => {
     phase = 'sweep';
+    // Ten tiny sweeps first (one point each), so that the list has two pages.
+    const tiny = [];
+    for (let k = 1; k <= 10; k++) {
+      const r = await apiJson(base, 'POST', 'v1/sweeps', {
+        name: `tiny ${String(k).padStart(2, '0')}`, base: { preset: 'kouw2024', agents: ['EFE1'], repetitions: 1, scenario: { steps: 1 } }, grid: [{ path: '/seed', values: [k] }],
+      });
+      assert.equal(r.status, 202, JSON.stringify(r.body));
+      tiny.push(r.body.id);
+    }
     // A small run of the paper's preset, from the form.
     await page.click('#tab-runs');
     await page.locator('#run-form .field[data-path="/preset#choice"] select').selectOption('kouw2024');
@@ -933,7 +942,18 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.click('#sweep-detail-view .back-link');
     await page.waitForFunction((id) => document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
     assert.match(await page.innerText(`#sweeps-table tbody tr[data-sweep-id="${sweepId}"]`), /horizon and noise[\s\S]*\b4\b/);
-    assert.match(await page.innerText('#sweeps-page'), /page 1 of 1 \(1 sweeps\)/);
+    // Paged, newest first: ours and nine tiny ones, then the oldest tiny one.
+    await page.waitForFunction(() => /page 1 of 2 \(11 sweeps\)/.test(document.getElementById('sweeps-page').textContent));
+    assert.deepEqual(await page.$$eval('#sweeps-table tbody tr th a', (as) => as.map((a) => a.textContent)),
+      ['horizon and noise', ...Array.from({ length: 9 }, (_, k) => `tiny ${String(10 - k).padStart(2, '0')}`)]);
+    assert.equal(await page.isDisabled('#sweeps-prev'), true);
+    await page.click('#sweeps-next');
+    await page.waitForFunction(() => /page 2 of 2/.test(document.getElementById('sweeps-page').textContent));
+    assert.deepEqual(await page.$$eval('#sweeps-table tbody tr th a', (as) => as.map((a) => a.textContent)), ['tiny 01']);
+    assert.equal(await page.isDisabled('#sweeps-next'), true);
+    await page.click('#sweeps-prev');
+    await page.waitForFunction((id) => /page 1 of 2/.test(document.getElementById('sweeps-page').textContent)
+      && document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
     await page.click(`#sweeps-table tbody tr[data-sweep-id="${sweepId}"] a.button`);
     await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 4);
     // Delete with confirmation: the sweep and its runs go.
@@ -946,6 +966,7 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     for (const p of sweep.points) assert.equal((await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(p.run)}`)).status, 404, `run ${p.run} removed`);
     await page.waitForFunction((id) => !document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
     await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(runId)}`);
+    for (const id of tiny) assert.equal((await apiJson(base, 'DELETE', `v1/sweeps/${encodeURIComponent(id)}`)).status, 204);
     assertClean('sweep');
   });
 

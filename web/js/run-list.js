@@ -65,16 +65,17 @@ export function headlineNode(headline) {
     const final = document.createElement('span');
     final.className = 'final';
     final.dataset.value = String(h.final_distance_mean);
-    final.textContent = pm(h.final_distance_mean, h.final_distance_se);
+    // The means here; their standard errors in the tooltip.
+    final.textContent = fmt(h.final_distance_mean, 3);
     const rest = document.createElement('span');
     rest.className = 'muted';
-    rest.textContent = ` | ${pm(h.min_station_distance_mean, h.min_station_distance_se)}`;
+    rest.textContent = ` | ${fmt(h.min_station_distance_mean, 3)}`;
     line.append(swatch(agent), ` ${agent} `, final, rest);
     if (typeof h.collision_fraction === 'number') {
       const c = document.createElement('span');
       c.className = 'collision';
       c.dataset.value = String(h.collision_fraction);
-      c.textContent = ` | ${fmt(100 * h.collision_fraction, 3)} % in`;
+      c.textContent = ` | ${fmt(100 * h.collision_fraction, 3)} % in a disk`;
       line.append(c);
     }
     box.append(line);
@@ -293,7 +294,10 @@ export class RunList {
         tr.append(c);
         return c;
       };
-      td(formatDate(run.created_at));
+      // Date over time, so that the table fits beside the form.
+      const [day, clock] = formatDate(run.created_at).split(' ');
+      const created = td(day, 'created');
+      if (clock) created.append(document.createElement('br'), clock);
       td(statusBadge(run.status));
       // The summary's headline per agent once there is one, else the agents' names.
       const agentsCell = td('', 'agents');
