@@ -80,6 +80,27 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     const gd = document.getElementById(elId);
     return gd && gd.data ? JSON.parse(JSON.stringify(gd.data)) : [];
   }, id);
+  // Ticks exactly these agents in the Runs form (earlier flows leave others).
+  const setRunAgents = async (names) => {
+    const boxes = page.locator('#run-form .field[data-path="/agents"] input[type="checkbox"]');
+    for (let i = 0; i < await boxes.count(); i++) {
+      const box = boxes.nth(i);
+      const want = names.includes(await box.getAttribute('value'));
+      if (want !== await box.isChecked()) await box.click();
+    }
+    const agents = JSON.parse(await page.inputValue('#run-raw')).agents.map((a) => (typeof a === 'string' ? a : a.name));
+    assert.deepEqual(agents.sort(), [...names].sort());
+  };
+  // Presses Start run and answers the new run's id, from the 202 itself (older
+  // progress cards stay on the page).
+  const submitRun = async () => {
+    const [created] = await Promise.all([
+      page.waitForResponse((r) => new URL(r.url()).pathname === '/v1/runs' && r.request().method() === 'POST'),
+      page.click('#run-submit'),
+    ]);
+    assert.equal(created.status(), 202, await created.text());
+    return (await created.json()).id;
+  };
   const shot = async (name) => {
     await page.waitForTimeout(300);  // let Plotly finish its transitions
     await page.screenshot({ path: path.join(artifacts, name), fullPage: true });
@@ -379,7 +400,7 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
       for (const v of Object.values(summaryByAgent(body.summary))) { delete v.trajectory; delete v.true_mean; delete v.true_se; delete v.estimate_mean; delete v.estimate_se; }
       await route.fulfill({ response: res, json: body });
     });
-    await page.click('.back-link');
+    await page.click('#run-detail-view .back-link');
     await page.waitForFunction(() => !document.getElementById('runs-list-view').hidden);
     await page.goto(`${base}/#runs/${encodeURIComponent(runId)}`);
     await page.waitForFunction(() => (document.getElementById('run-plot').data || []).filter((t) => t.meta && t.meta.kind === 'mean-true' && t.meta.source === 'trajectories').length === 3);
@@ -811,10 +832,9 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assert.deepEqual(runReq.scenario.constraints, req.constraints);
     const scen = (await plotData('run-scenario-plot')).find((d) => d.meta && d.meta.kind === 'keep_out');
     assert.ok(scen, 'the run form\'s set-up draws the disk');
-    await page.click('#run-submit');
-    const card = page.locator('.progress-card').first();
+    const runId = await submitRun();
+    const card = page.locator(`.progress-card[data-run-id="${runId}"]`);
     await card.waitFor();
-    const runId = await card.getAttribute('data-run-id');
     await page.waitForFunction((id) => {
       const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
       return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
@@ -863,11 +883,10 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.getByLabel('Name', { exact: true }).fill('sweep base');
     await page.getByLabel('Repetitions per agent').fill('2');
     await page.getByLabel('Steps per trajectory').fill('3');
-    await page.locator('#run-form .field[data-path="/agents"]').getByLabel('EFER').uncheck();
-    await page.click('#run-submit');
-    const card = page.locator('.progress-card').first();
+    await setRunAgents(['EFE1', 'EFE2']);
+    const runId = await submitRun();
+    const card = page.locator(`.progress-card[data-run-id="${runId}"]`);
     await card.waitFor();
-    const runId = await card.getAttribute('data-run-id');
     await page.waitForFunction((id) => {
       const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
       return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
@@ -1049,17 +1068,14 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.getByLabel('Name', { exact: true }).fill('3-D run');
     await page.getByLabel('Repetitions per agent').fill('2');
     await page.getByLabel('Steps per trajectory').fill('3');
-    const agents = form.locator('.field[data-path="/agents"]');
-    for (const a of ['EFE1', 'EFER']) if (await agents.getByLabel(a).isChecked()) await agents.getByLabel(a).uncheck();
-    if (!(await agents.getByLabel('EFE2').isChecked())) await agents.getByLabel('EFE2').check();
+    await setRunAgents(['EFE2']);
     const request = JSON.parse(await page.inputValue('#run-raw'));
     assert.equal(request.scenario.initial_state.length, 6);
     assert.equal(request.scenario.model.sensor.R.length, 3, 'R is 3 x 3 for range, azimuth, elevation');
     assert.equal(request.scenario.goal.cov.length, 3);
-    await page.click('#run-submit');
-    const card = page.locator('.progress-card').first();
+    const runId = await submitRun();
+    const card = page.locator(`.progress-card[data-run-id="${runId}"]`);
     await card.waitFor();
-    const runId = await card.getAttribute('data-run-id');
     await page.waitForFunction((id) => {
       const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
       return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
