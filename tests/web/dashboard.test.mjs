@@ -884,6 +884,15 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.getByLabel('Repetitions per agent').fill('2');
     await page.getByLabel('Steps per trajectory').fill('3');
     await setRunAgents(['EFE1', 'EFE2']);
+    // The form's own set-up can be a sweep's base too: its fields are offered.
+    await page.click('#run-to-sweep');
+    await page.waitForFunction(() => document.getElementById('sweep-base').value === 'form'
+      && [...document.querySelectorAll('#sweep-paths option')].some((o) => o.value === '/scenario/steps'));
+    const fromForm = await page.$$eval('#sweep-paths option', (os) => os.map((o) => o.value));
+    const formRequest = JSON.parse(await page.evaluate(() => document.getElementById('run-raw').value));
+    assert.ok(['/repetitions', '/seed', '/scenario/steps'].every((p) => fromForm.includes(p)), JSON.stringify(fromForm));
+    assert.equal(formRequest.scenario.steps, 3);
+    await page.click('#tab-runs');
     const runId = await submitRun();
     const card = page.locator(`.progress-card[data-run-id="${runId}"]`);
     await card.waitFor();

@@ -362,12 +362,12 @@ export class PlanView {
       traces.push({
         type: 'scatter', mode: 'lines+markers', name, legendgroup: group,
         x: means.map((p) => p[0]), y: means.map((p) => p[1]),
-        customdata: means.map((_, k) => (steps[k].keep_out_probability !== undefined ? [k + 1, steps[k].keep_out_probability] : [k + 1])),
+        customdata: means.map((_, k) => (steps[k].keep_out_probability !== undefined ? [k + 1, steps[k].keep_out_probability, steps[k].keep_out_exact_probability] : [k + 1])),
         line: { color: plan.color, width: 2.5, dash: plan.dash },
         marker: { color: plan.color, size: 7 },
         // A 3-D position's other component is in the hover (the plot is planar).
         text: steps.map((st) => ppos.slice(2).map((i) => `${caps.stateLabels(plan.request.model.dynamics)[i]} = ${fmt(st.state.mean[i], 4)}`).join(', ')),
-        hovertemplate: `${name}, step %{customdata[0]}: (%{x:.4g}, %{y:.4g})${ppos.length > 2 ? ', %{text}' : ''}${plan.response.keep_out ? '<br>P(in a keep-out disk) ≤ %{customdata[1]:.3g}' : ''}<extra></extra>`,
+        hovertemplate: `${name}, step %{customdata[0]}: (%{x:.4g}, %{y:.4g})${ppos.length > 2 ? ', %{text}' : ''}${plan.response.keep_out ? '<br>P(in a keep-out disk) ≤ %{customdata[1]:.3g} (bound), %{customdata[2]:.3g} (exact)' : ''}<extra></extra>`,
         meta: { kind: 'plan-means', plan: plan.id, agent: plan.agent },
       });
       // Each control drawn from the position where it is applied (the

@@ -309,8 +309,9 @@ export class RunList {
       prog.max = Math.max(1, total);
       prog.value = Math.min(completed, Math.max(1, total));
       prog.setAttribute('aria-label', `Progress of ${runName(run)}`);
-      const cell = td(prog, 'progress-cell');
-      cell.append(` ${completed}/${total}`);
+      // A finished run needs no bar: its count says it.
+      const cell = td(run.status === 'done' ? '' : prog, 'progress-cell');
+      cell.append(`${run.status === 'done' ? '' : ' '}${completed}/${total}`);
       // Time left of a running run, from the progress of the list's refreshes.
       if (!this.etas.has(run.id)) this.etas.set(run.id, new Eta());
       const eta = this.etas.get(run.id);
