@@ -135,6 +135,29 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     for (const d of [dbDir, profileDir]) if (d) rmSync(d, { recursive: true, force: true });
   });
 
+  test('the sweep and comparison helpers: linspace, numeric fields as pointers, config differences', async () => {
+    const sweeps = await import(pathToFileURL(path.join(webRoot, 'js', 'sweeps.js')).href);
+    const compare = await import(pathToFileURL(path.join(webRoot, 'js', 'run-compare.js')).href);
+    const forms = await import(pathToFileURL(path.join(webRoot, 'js', 'forms.js')).href);
+    // Evenly spaced, both ends exact, written as typed (0.1 + 0.2 is 0.3).
+    assert.deepEqual(sweeps.linspace(0, 0.3, 4), [0, 0.1, 0.2, 0.3]);
+    assert.deepEqual(sweeps.linspace(1e-6, 1e-4, 3), [1e-6, 5.05e-5, 1e-4]);
+    assert.deepEqual(sweeps.linspace(2, 2, 1), [2]);
+    assert.throws(() => sweeps.axisValues({ mode: 'linspace', from: '1', to: '2', n: '0' }), /how many points/);
+    assert.deepEqual(sweeps.axisValues({ mode: 'list', list: '3, 5 8' }), [3, 5, 8]);
+    // Every number of a config, as a pointer that reads it back (keys with / and ~ escaped).
+    const config = { scenario: { horizon: 5, model: { sensor: { R: [[1e-6, 0], [0, 2e-6]] } } }, 'a/b~c': 7, name: 'x', flag: true };
+    const fields = sweeps.numericFields(config);
+    assert.deepEqual(fields.map(([p]) => p), ['/scenario/horizon', '/scenario/model/sensor/R/0/0', '/scenario/model/sensor/R/0/1', '/scenario/model/sensor/R/1/0', '/scenario/model/sensor/R/1/1', '/a~1b~0c']);
+    for (const [p, v] of fields) assert.equal(forms.getAt(config, p), v, p);
+    assert.equal(sweeps.shortPath('/scenario/model/sensor/R/0/0'), 'R/0/0');
+    assert.equal(sweeps.shortPath('/scenario/constraints/keep_out/0/radius'), 'keep_out/0/radius');
+    // Differences: a changed entry, an added member, nothing for equal ones.
+    const d = compare.configDifferences([{ seed: 1, scenario: { steps: 3, horizon: 3 } }, { seed: 2, scenario: { steps: 3, horizon: 3, constraints: { keep_out: [] } } }]);
+    assert.deepEqual(d, [{ path: '/seed', values: [1, 2] }, { path: '/scenario/constraints/keep_out', values: [undefined, '[]'] }]);
+    assert.deepEqual(compare.configDifferences([{ a: [1, 2] }, { a: [1, 2] }]), []);
+  });
+
   test('the page loads with no console errors and no failed requests, and is keyboard-usable', { timeout: 60_000 }, async () => {
     phase = 'load';
     await page.goto(`${base}/`, { waitUntil: 'load' });
