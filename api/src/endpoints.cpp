@@ -112,32 +112,61 @@ struct Problem {
   Objective objective;
 };
 
-Problem parse_problem(const Field& r) {
-  Problem p;
-  p.model = detail::parse_model(r.required("model"));
-  p.belief = detail::parse_belief(r.required("belief"), p.model);
-  p.goal = detail::parse_goal(r.required("goal"), p.model);
-  p.objective = detail::parse_objective(r.required("objective"), p.model,
-                                        p.goal.state ? &*p.goal.state : nullptr);
-  return p;
+// Each part checked on its own (every mistake kept in `c`): the belief, the
+// goal and the objective need the model's dimensions (the objective the
+// goal's state too), so without a valid model they are only looked for.
+// `model` is the model when it is valid (for the fields that need only it).
+std::optional<Problem> parse_problem(const Field& r, detail::Collector& c,
+                                     std::optional<Model>& model) {
+  const auto present = [&](const char* key) { c.check([&] { (void)r.required(key); }); };
+  model = c.value([&] { return detail::parse_model(r.required("model")); });
+  if (!model) {
+    for (const char* key : {"belief", "goal", "objective"}) present(key);
+    return std::nullopt;
+  }
+  const auto belief = c.value([&] { return detail::parse_belief(r.required("belief"), *model); });
+  const auto goal = c.value([&] { return detail::parse_goal(r.required("goal"), *model); });
+  std::optional<Objective> objective;
+  if (goal) {
+    objective = c.value([&] {
+      return detail::parse_objective(r.required("objective"), *model,
+                                     goal->state ? &*goal->state : nullptr);
+    });
+  } else {
+    present("objective");
+  }
+  if (!belief || !goal || !objective) return std::nullopt;
+  return Problem{*model, *belief, *goal, *objective};
 }
 
 }  // namespace
 
 json filter(const json& request, const Limits& limits) {
   const Field r(request, "");
-  std::vector<std::string_view> allowed = {"model",   "belief",      "approximation",
-                                           "control", "observation", "steps"};
-  const auto keys = detail::rule_param_keys();
-  for (const std::string& k : keys) allowed.emplace_back(k);
-  r.allow_only(allowed, "a filter request");
-  const Model model = detail::parse_model(r.required("model"));
-  Gaussian belief = detail::parse_belief(r.required("belief"), model);
-  const Approximation approx = detail::parse_approximation(r.required("approximation"));
-  const UtParams ut = detail::read_rule_block(r, approx, model);
-  const int du = model.control_dim(), dy = model.obs_dim();
-  const std::string du_name = "D_u = " + std::to_string(du),
-                    dy_name = "D_y = " + std::to_string(dy);
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    std::vector<std::string_view> allowed = {"model",   "belief",      "approximation",
+                                             "control", "observation", "steps"};
+    const auto keys = detail::rule_param_keys();
+    for (const std::string& k : keys) allowed.emplace_back(k);
+    r.allow_only(allowed, "a filter request");
+  });
+  // The belief, the rule's parameter block and the steps need the model's
+  // dimensions: without a valid model only the belief is looked for.
+  const auto parsed_model = c.value([&] { return detail::parse_model(r.required("model")); });
+  std::optional<Gaussian> parsed_belief;
+  if (parsed_model) {
+    parsed_belief =
+        c.value([&] { return detail::parse_belief(r.required("belief"), *parsed_model); });
+  } else {
+    c.check([&] { (void)r.required("belief"); });
+  }
+  const auto parsed_approx =
+      c.value([&] { return detail::parse_approximation(r.required("approximation")); });
+  std::optional<UtParams> parsed_ut = UtParams{};
+  if (parsed_model && parsed_approx) {
+    parsed_ut = c.value([&] { return detail::read_rule_block(r, *parsed_approx, *parsed_model); });
+  }
 
   struct StepIn {
     ControlVec u;
@@ -145,37 +174,53 @@ json filter(const json& request, const Limits& limits) {
     std::string path;      // of the step's control
     std::string obs_path;  // of its observation
   };
-  std::vector<StepIn> steps;
-  if (auto fs = r.optional("steps")) {
-    for (const char* key : {"control", "observation"}) {
-      if (r.has(key)) {
-        detail::reject(codes::kConflictingFields,
-                       "give either 'steps' or one 'control' and 'observation', not both",
-                       r.path_to(key));
+  std::optional<std::vector<StepIn>> parsed_steps;
+  if (parsed_model)
+    parsed_steps = c.value([&] {
+      const int du = parsed_model->control_dim(), dy = parsed_model->obs_dim();
+      const std::string du_name = "D_u = " + std::to_string(du),
+                        dy_name = "D_y = " + std::to_string(dy);
+      std::vector<StepIn> steps;
+      if (auto fs = r.optional("steps")) {
+        for (const char* key : {"control", "observation"}) {
+          if (r.has(key)) {
+            detail::reject(codes::kConflictingFields,
+                           "give either 'steps' or one 'control' and 'observation', not both",
+                           r.path_to(key));
+          }
+        }
+        if (fs->value().is_array() &&
+            fs->value().size() > static_cast<std::size_t>(limits.max_steps)) {
+          fs->fail(codes::kLimitExceeded, std::to_string(fs->value().size()) +
+                                              " steps exceed this server's limit of " +
+                                              std::to_string(limits.max_steps) + " (--max-steps)");
+        }
+        for (const Field& s :
+             fs->elements(1, static_cast<std::size_t>(limits.max_steps), "steps")) {
+          s.allow_only({"control", "observation"}, "a filter step");
+          StepIn in;
+          in.u = s.required("control").vector<ControlVec>(du, du_name);
+          in.y = s.required("observation").vector<ObsVec>(dy, dy_name);
+          in.path = s.path_to("control");
+          in.obs_path = s.path_to("observation");
+          steps.push_back(std::move(in));
+        }
+      } else {
+        StepIn in;
+        in.u = r.required("control").vector<ControlVec>(du, du_name);
+        in.y = r.required("observation").vector<ObsVec>(dy, dy_name);
+        in.path = "/control";
+        in.obs_path = "/observation";
+        steps.push_back(std::move(in));
       }
-    }
-    if (fs->value().is_array() && fs->value().size() > static_cast<std::size_t>(limits.max_steps)) {
-      fs->fail(codes::kLimitExceeded, std::to_string(fs->value().size()) +
-                                          " steps exceed this server's limit of " +
-                                          std::to_string(limits.max_steps) + " (--max-steps)");
-    }
-    for (const Field& s : fs->elements(1, static_cast<std::size_t>(limits.max_steps), "steps")) {
-      s.allow_only({"control", "observation"}, "a filter step");
-      StepIn in;
-      in.u = s.required("control").vector<ControlVec>(du, du_name);
-      in.y = s.required("observation").vector<ObsVec>(dy, dy_name);
-      in.path = s.path_to("control");
-      in.obs_path = s.path_to("observation");
-      steps.push_back(std::move(in));
-    }
-  } else {
-    StepIn in;
-    in.u = r.required("control").vector<ControlVec>(du, du_name);
-    in.y = r.required("observation").vector<ObsVec>(dy, dy_name);
-    in.path = "/control";
-    in.obs_path = "/observation";
-    steps.push_back(std::move(in));
-  }
+      return steps;
+    });
+  c.finish();
+  const Model& model = *parsed_model;
+  Gaussian belief = *parsed_belief;
+  const Approximation approx = *parsed_approx;
+  const UtParams& ut = *parsed_ut;
+  const std::vector<StepIn>& steps = *parsed_steps;
 
   json out_steps = json::array();
   for (std::size_t i = 0; i < steps.size(); ++i) {
@@ -216,18 +261,36 @@ json filter(const json& request, const Limits& limits) {
 
 json efe(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "goal", "objective", "controls", "constraints", "response"},
-               "an EFE request");
-  Problem p = parse_problem(r);
-  const ResponseParts parts = parse_response_parts(r);
-  const int du = p.model.control_dim();
-  const Field fc = r.required("controls");
-  if (fc.value().is_array() && fc.value().size() > static_cast<std::size_t>(limits.max_horizon)) {
-    fc.fail(codes::kLimitExceeded, std::to_string(fc.value().size()) +
-                                       " control steps exceed this server's horizon limit of " +
-                                       std::to_string(limits.max_horizon) + " (--max-horizon)");
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    r.allow_only({"model", "belief", "goal", "objective", "controls", "constraints", "response"},
+                 "an EFE request");
+  });
+  std::optional<Model> model;
+  const std::optional<Problem> problem = parse_problem(r, c, model);
+  const auto response_parts = c.value([&] { return parse_response_parts(r); });
+  const auto parsed_controls = c.value([&] {
+    const Field fc = r.required("controls");
+    if (fc.value().is_array() && fc.value().size() > static_cast<std::size_t>(limits.max_horizon)) {
+      fc.fail(codes::kLimitExceeded, std::to_string(fc.value().size()) +
+                                         " control steps exceed this server's horizon limit of " +
+                                         std::to_string(limits.max_horizon) + " (--max-horizon)");
+    }
+    // The shape needs D_u: without a valid model only the field is looked for.
+    if (!model) return Eigen::MatrixXd();
+    const int du = model->control_dim();
+    return fc.matrix<Eigen::MatrixXd>(-1, du, "D_u = " + std::to_string(du));
+  });
+  // The keep-out regions need the model's dimensions too.
+  std::optional<KeepOut> keep_out;
+  if (auto fk = r.optional("constraints"); fk && model) {
+    keep_out = c.value([&] { return detail::parse_constraints(*fk, *model); });
   }
-  const auto controls = fc.matrix<Eigen::MatrixXd>(-1, du, "D_u = " + std::to_string(du));
+  c.finish();
+  Problem p = *problem;
+  const ResponseParts parts = *response_parts;
+  const int du = p.model.control_dim();
+  const Eigen::MatrixXd& controls = *parsed_controls;
   const int horizon = static_cast<int>(controls.rows());
 
   EfeEvaluator ev(p.model, p.belief, p.goal.goal, p.objective, horizon);
@@ -247,9 +310,9 @@ json efe(const json& request, const Limits& limits) {
     detail::core_failure(st, "/controls", "the expected free energy is not defined");
   }
   json out = efe_response(bd, unflatten(grad, horizon, du), parts);
-  if (auto fk = r.optional("constraints")) {
+  if (keep_out) {
     // The keep-out probabilities of these controls (keep_out.hpp).
-    const KeepOut ko = detail::parse_constraints(*fk, p.model);
+    const KeepOut& ko = *keep_out;
     KeepOutEvaluator kev(p.model.dynamics, p.belief, ko, horizon);
     if (!kev.status().ok()) detail::core_failure(kev.status(), "/constraints", "invalid constraints");
     KeepOutReport rep;
@@ -268,15 +331,30 @@ json efe(const json& request, const Limits& limits) {
 
 json plan(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "belief", "goal", "objective", "horizon", "control_bounds", "solver",
-                "initial_controls", "constraints", "response"},
-               "a plan request");
-  Problem p = parse_problem(r);
-  const ResponseParts parts = parse_response_parts(r);
-  PlanOptions options = detail::parse_plan_options(r, p.model, limits);
-  if (auto fk = r.optional("constraints")) {
-    options.keep_out = detail::parse_constraints(*fk, p.model);
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    r.allow_only({"model", "belief", "goal", "objective", "horizon", "control_bounds", "solver",
+                  "initial_controls", "constraints", "response"},
+                 "a plan request");
+  });
+  std::optional<Model> model;
+  const std::optional<Problem> problem = parse_problem(r, c, model);
+  const auto response_parts = c.value([&] { return parse_response_parts(r); });
+  std::optional<PlanOptions> plan_options;
+  std::optional<KeepOut> keep_out = KeepOut{};
+  if (model) {
+    plan_options = c.value([&] { return detail::parse_plan_options(r, *model, limits); });
+    if (auto fk = r.optional("constraints")) {
+      keep_out = c.value([&] { return detail::parse_constraints(*fk, *model); });
+    }
+  } else {
+    c.check([&] { (void)r.required("horizon"); });
   }
+  c.finish();
+  Problem p = *problem;
+  const ResponseParts parts = *response_parts;
+  PlanOptions options = *plan_options;
+  if (r.has("constraints")) options.keep_out = *keep_out;
   PlanResult res;
   const Status st = efeplan::plan(p.model, p.belief, p.goal.goal, p.objective, options, res);
   if (!st.ok()) {
@@ -358,99 +436,149 @@ json grid_json(const Eigen::MatrixXd& v,
 
 json landscape(const json& request, const Limits& limits) {
   const Field r(request, "");
-  r.allow_only({"model", "goal", "cov", "base_state", "x", "y", "objectives", "components",
-                "values", "reference"},
-               "a landscape request");
-  const Model model = detail::parse_model(r.required("model"));
-  bool kl_map = false;
-  if (auto v = r.optional("values")) {
-    kl_map = detail::choose(*v, {"objective", "kl_to_reference"}, "values") == "kl_to_reference";
+  detail::Collector c;  // every independent mistake, in the order of the checks
+  c.check([&] {
+    r.allow_only({"model", "goal", "cov", "base_state", "x", "y", "objectives", "components",
+                  "values", "reference"},
+                 "a landscape request");
+  });
+  const auto parsed_model = c.value([&] { return detail::parse_model(r.required("model")); });
+  // The objective map, or the error map against a Monte Carlo reference
+  // ({"values": "kl_to_reference"}, with its "reference" block).
+  const auto parsed_kl_map = c.value([&] {
+    if (auto v = r.optional("values")) {
+      return detail::choose(*v, {"objective", "kl_to_reference"}, "values") == "kl_to_reference";
+    }
+    return false;
+  });
+  long long samples = 2000;
+  uint64_t seed = 1;
+  if (parsed_kl_map) {
+    c.check([&] {
+      if (!*parsed_kl_map && r.has("reference")) {
+        detail::reject(codes::kUnknownField,
+                       "'reference' applies to \"values\": \"kl_to_reference\"", "/reference");
+      }
+      if (auto fr = r.optional("reference")) {
+        fr->allow_only({"samples", "seed"}, "reference");
+        if (auto fs = fr->optional("samples")) samples = fs->integer(100, 1LL << 40);
+        if (auto fs = fr->optional("seed")) seed = fs->unsigned64();
+      }
+    });
   }
-  if (!kl_map && r.has("reference")) {
-    detail::reject(codes::kUnknownField, "'reference' applies to \"values\": \"kl_to_reference\"",
-                   "/reference");
-  }
-  // The error map needs no goal; the objective map does.
-  detail::GoalWire goal;
-  if (!kl_map || r.has("goal")) {
-    goal = detail::parse_goal(r.required("goal"), model);
+  // The goal, the covariance, the base state and the objectives need the
+  // model's dimensions: without a valid model the goal and the covariance
+  // are only looked for. The error map needs no goal; the objective map does.
+  const bool needs_goal = !parsed_kl_map || !*parsed_kl_map || r.has("goal");
+  std::optional<detail::GoalWire> parsed_goal;
+  std::optional<StateMat> parsed_cov;
+  std::optional<StateVec> parsed_base;
+  if (parsed_model) {
+    const int mdx = parsed_model->state_dim();
+    const std::string mdx_name = "D_x = " + std::to_string(mdx);
+    if (needs_goal) {
+      parsed_goal = c.value([&] { return detail::parse_goal(r.required("goal"), *parsed_model); });
+    } else {
+      detail::GoalWire none;
+      none.goal.mean = ObsVec::Zero(parsed_model->obs_dim());
+      none.goal.cov = ObsMat::Identity(parsed_model->obs_dim(), parsed_model->obs_dim());
+      parsed_goal = none;
+    }
+    parsed_cov =
+        c.value([&] { return detail::state_covariance(r.required("cov"), mdx, mdx_name); });
+    parsed_base = c.value([&] {
+      if (auto b = r.optional("base_state")) return b->vector<StateVec>(mdx, mdx_name);
+      return StateVec(StateVec::Zero(mdx));
+    });
   } else {
-    goal.goal.mean = ObsVec::Zero(model.obs_dim());
-    goal.goal.cov = ObsMat::Identity(model.obs_dim(), model.obs_dim());
+    if (needs_goal) c.check([&] { (void)r.required("goal"); });
+    c.check([&] { (void)r.required("cov"); });
   }
-  const int dx = model.state_dim();
-  const std::string dx_name = "D_x = " + std::to_string(dx);
-  const StateMat cov = detail::state_covariance(r.required("cov"), dx, dx_name);
-  StateVec base = StateVec::Zero(dx);
-  if (auto b = r.optional("base_state")) base = b->vector<StateVec>(dx, dx_name);
-  const GridAxis gx = parse_axis(r.required("x"), limits);
-  const GridAxis gy = parse_axis(r.required("y"), limits);
-  bool components = false;
-  if (auto c = r.optional("components")) components = c->boolean();
+  const auto gx_parsed = c.value([&] { return parse_axis(r.required("x"), limits); });
+  const auto gy_parsed = c.value([&] { return parse_axis(r.required("y"), limits); });
+  const auto parsed_components = c.value([&] {
+    if (auto f = r.optional("components")) return f->boolean();
+    return false;
+  });
+  if (parsed_kl_map && *parsed_kl_map && gx_parsed && gy_parsed) {
+    c.check([&] {
+      const long long points = static_cast<long long>(gx_parsed->n) * gy_parsed->n;
+      if (points * samples > 10 * limits.max_moment_samples) {
+        detail::reject(codes::kLimitExceeded,
+                       std::to_string(points) + " grid points x " + std::to_string(samples) +
+                           " samples exceed this server's limit of " +
+                           std::to_string(10 * limits.max_moment_samples) +
+                           " draws for an error map (10 x --max-moment-samples)",
+                       r.has("reference") ? "/reference/samples" : "/x/n");
+      }
+    });
+  }
+  if (!parsed_model || !parsed_goal) c.finish();  // the objectives need both
 
+  const Model& model = *parsed_model;
+  const detail::GoalWire& goal = *parsed_goal;
+  const int dx = model.state_dim();
   std::vector<std::string> names;
   std::vector<Objective> objectives;
-  const json default_objectives = json::array({"EFE1", "EFER", "EFE2", "EFEU"});
-  const auto fo = r.optional("objectives");
-  const Field objs = fo ? *fo : Field(default_objectives, "/objectives");
-  std::set<std::string> seen;
-  for (const Field& o : objs.elements(1, 16, "objectives")) {
-    std::string name;
-    Objective obj;
-    if (o.value().is_string()) {
-      name = o.string();
-      const auto sh = detail::shorthand_objective(name, dx);
-      if (!sh) {
-        o.fail(codes::kUnknownValue, "unknown objective '" + name +
-                                         "'; expected one of EFE1, EFE2, EFER, EFEU, or an "
-                                         "objective object with a 'name'");
-      }
-      obj = *sh;
-    } else {
-      o.expect_object();
-      // {"name", ...objective fields}: the objective without its name.
-      json rest = o.value();
-      if (auto n = o.optional("name")) {
-        name = n->string(100);
-        rest.erase("name");
-      } else if (auto a = o.optional("agent"); a && a->value().is_string()) {
-        name = a->string(100);
+  c.check([&] {
+    const json default_objectives = json::array({"EFE1", "EFER", "EFE2", "EFEU"});
+    const auto fo = r.optional("objectives");
+    const Field objs = fo ? *fo : Field(default_objectives, "/objectives");
+    std::set<std::string> seen;
+    for (const Field& o : objs.elements(1, 16, "objectives")) {
+      std::string name;
+      Objective obj;
+      if (o.value().is_string()) {
+        name = o.string();
+        const auto sh = detail::shorthand_objective(name, dx);
+        if (!sh) {
+          o.fail(codes::kUnknownValue, "unknown objective '" + name +
+                                           "'; expected one of EFE1, EFE2, EFER, EFEU, or an "
+                                           "objective object with a 'name'");
+        }
+        obj = *sh;
       } else {
-        detail::reject(codes::kMissingField, "an objective object needs a 'name'",
-                       o.path_to("name"));
+        if (!o.value().is_object()) {
+          o.fail(codes::kWrongType,
+                 "expected an objective: an agent's name (\"EFE2\"), {\"agent\": \"EFE2\", ...} "
+                 "or {\"name\", \"approximation\": \"ET2\", ...}; got " +
+                     detail::type_name(o.value()));
+        }
+        // {"name", ...objective fields}: the objective without its name.
+        json rest = o.value();
+        if (auto n = o.optional("name")) {
+          name = n->string(100);
+          rest.erase("name");
+        } else if (auto a = o.optional("agent"); a && a->value().is_string()) {
+          name = a->string(100);
+        } else {
+          detail::reject(codes::kMissingField, "an objective object needs a 'name'",
+                         o.path_to("name"));
+        }
+        obj = detail::parse_objective(Field(rest, o.path()), model,
+                                      goal.state ? &*goal.state : nullptr);
       }
-      obj = detail::parse_objective(Field(rest, o.path()), model,
-                                    goal.state ? &*goal.state : nullptr);
+      if (obj.kind == Objective::Kind::kMpc) {
+        o.fail(codes::kInvalidValue,
+               "MPC has no risk or ambiguity to map; the landscape takes EFE objectives");
+      }
+      if (!seen.insert(name).second) {
+        o.fail(codes::kDuplicateValue, "objective name '" + name + "' appears more than once");
+      }
+      names.push_back(name);
+      objectives.push_back(obj);
     }
-    if (obj.kind == Objective::Kind::kMpc) {
-      o.fail(codes::kInvalidValue,
-             "MPC has no risk or ambiguity to map; the landscape takes EFE objectives");
-    }
-    if (!seen.insert(name).second) {
-      o.fail(codes::kDuplicateValue, "objective name '" + name + "' appears more than once");
-    }
-    names.push_back(name);
-    objectives.push_back(obj);
-  }
+  });
+  c.finish();
+  const StateMat& cov = *parsed_cov;
+  const StateVec& base = *parsed_base;
+  const GridAxis& gx = *gx_parsed;
+  const GridAxis& gy = *gy_parsed;
+  const bool components = *parsed_components;
+  const bool kl_map = *parsed_kl_map;
 
   Landscape ls;
   if (kl_map) {
-    long long samples = 2000;
-    uint64_t seed = 1;
-    const long long points = static_cast<long long>(gx.n) * gy.n;
-    if (auto fr = r.optional("reference")) {
-      fr->allow_only({"samples", "seed"}, "reference");
-      if (auto fs = fr->optional("samples")) samples = fs->integer(100, 1LL << 40);
-      if (auto fs = fr->optional("seed")) seed = fs->unsigned64();
-    }
-    if (points * samples > 10 * limits.max_moment_samples) {
-      detail::reject(codes::kLimitExceeded,
-                     std::to_string(points) + " grid points x " + std::to_string(samples) +
-                         " samples exceed this server's limit of " +
-                         std::to_string(10 * limits.max_moment_samples) +
-                         " draws for an error map (10 x --max-moment-samples)",
-                     r.has("reference") ? "/reference/samples" : "/x/n");
-    }
     if (const Status st =
             compute_error_landscape(model, cov, base, gx, gy, objectives, samples, seed, ls);
         !st.ok()) {

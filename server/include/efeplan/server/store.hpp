@@ -109,6 +109,13 @@ struct TrialFilter {
   std::size_t max_bytes = 0;
 };
 
+// Which runs a listing selects: those with this status and/or this exact
+// name (absent: any).
+struct RunFilter {
+  std::optional<std::string> status;
+  std::optional<std::string> name;
+};
+
 // One claimed trial (TrialLeases::claim): run `run_id`'s agent `agent`,
 // repetition `rep`, under a lease held by the claimer until renewed or
 // expired. finalize: no trial was left to claim, but the run has all its
@@ -192,11 +199,19 @@ class Store {
   virtual int mark_interrupted(const std::string& message) = 0;
 
   [[nodiscard]] virtual std::optional<RunRecord> get_run(const std::string& id) const = 0;
-  // Newest first. The records carry in `config` only {"agents": [names],
-  // "repetitions"}, and in `summary` the headline (per agent, the final and
-  // min-station distance means and standard errors) when there is a summary.
-  [[nodiscard]] virtual std::vector<RunRecord> list_runs(int limit, int offset) const = 0;
-  [[nodiscard]] virtual int64_t count_runs() const = 0;
+  // The runs `filter` selects, newest first. The records carry in `config`
+  // only {"agents": [names], "repetitions"}, and in `summary` the headline
+  // (per agent, the final and min-station distance means and standard
+  // errors) when there is a summary.
+  [[nodiscard]] virtual std::vector<RunRecord> list_runs(const RunFilter& filter, int limit,
+                                                         int offset) const = 0;
+  // How many runs `filter` selects.
+  [[nodiscard]] virtual int64_t count_runs(const RunFilter& filter) const = 0;
+  // Every run (no filter).
+  [[nodiscard]] std::vector<RunRecord> list_runs(int limit, int offset) const {
+    return list_runs(RunFilter{}, limit, offset);
+  }
+  [[nodiscard]] int64_t count_runs() const { return count_runs(RunFilter{}); }
   // Queued runs, oldest first, with their config (for resuming after a restart).
   [[nodiscard]] virtual std::vector<RunRecord> queued_runs() const = 0;
   [[nodiscard]] virtual std::map<std::string, int64_t> count_by_status() const = 0;
