@@ -839,6 +839,18 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.click('#plan-submit');
     await page.waitForFunction(() => document.querySelector('#plan-form .field[data-path="/constraints/keep_out"]').classList.contains('has-error'));
     assert.match(await disksField.locator('.field-error').innerText(), /radius|positive|> ?0/i);
+    // Two mistakes in one request: the answer lists both, and each shows at its field.
+    const horizonField = form.locator('.field[data-path="/horizon"]');
+    await horizonField.locator('input').fill('0');
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelector('#plan-form .field[data-path="/horizon"]').classList.contains('has-error'));
+    const twice = await apiJson(base, 'POST', 'v1/plan', JSON.parse(await page.inputValue('#plan-raw')));
+    assert.equal(twice.status, 422);
+    const byPointer = Object.fromEntries(twice.body.error.details.map((d) => [d.path, d.message]));
+    assert.equal(await horizonField.locator('.field-error').innerText(), byPointer['/horizon']);
+    assert.equal(await disksField.locator('.field-error').innerText(), byPointer['/constraints/keep_out/1/radius']);
+    assert.equal(await disksField.evaluate((el) => el.classList.contains('has-error')), true);
+    await horizonField.locator('input').fill('5');
     phase = 'keep-out';
     // Remove the second disk with its button.
     await disksField.getByRole('button', { name: /Remove keep-out disk 2/ }).click();

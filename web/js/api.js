@@ -9,12 +9,14 @@
 const KEY_STORAGE = 'efeplan.apiKey';
 
 export class ApiError extends Error {
-  constructor(status, code, message, path = '') {
+  constructor(status, code, message, path = '', details = []) {
     super(message);
     this.name = 'ApiError';
     this.status = status;
     this.code = code;
     this.path = path;
+    // A 422 lists every independent mistake ({code, message, path}), the first being this one.
+    this.details = details;
   }
 }
 
@@ -107,7 +109,8 @@ export async function api(method, url, body, { signal } = {}) {
       res.status,
       (e && e.code) || `http_${res.status}`,
       (e && e.message) || `The server answered ${res.status} ${res.statusText || ''}`.trim(),
-      (e && typeof e.path === 'string') ? e.path : '');
+      (e && typeof e.path === 'string') ? e.path : '',
+      (e && Array.isArray(e.details)) ? e.details.filter((d) => d && typeof d.message === 'string') : []);
   }
   if (text && data === null) {
     throw new ApiError(res.status, 'bad_response', 'The server answered with something that is not JSON.');

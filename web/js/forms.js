@@ -536,20 +536,27 @@ export class RequestForm {
     const pointer = err && typeof err.path === 'string' ? err.path : '';
     const message = err && err.message ? err.message : String(err);
     const path = this.fieldFor(pointer);
+    // The other mistakes of the same answer, each at its field.
+    const others = (err && Array.isArray(err.details) ? err.details : []).filter((d) => d.path !== pointer);
+    for (const d of others) {
+      const at = this.fieldFor(d.path);
+      if (at && at !== path) this.showFieldMessage(at, d.message);
+    }
+    const more = others.length ? ` The server found ${others.length} more mistake${others.length === 1 ? '' : 's'}: ${others.map((d) => `${d.message}${d.path ? ` (at ${d.path})` : ''}`).join('; ')}.` : '';
     if (path) {
       this.showFieldMessage(path, message);
       this.focusField(path);
-      this.showFormError(`The server rejected the request: ${message}${pointer ? ` (at ${pointer})` : ''}. See the highlighted field.`);
+      this.showFormError(`The server rejected the request: ${message}${pointer ? ` (at ${pointer})` : ''}. See the highlighted field${others.length ? 's' : ''}.${more}`);
     } else if (pointer) {
       // No form field for that pointer: show it at the JSON editor.
       const details = this.raw.closest('details');
       if (details) details.open = true;
       this.rawError.textContent = `${message} (at ${pointer})`;
-      this.showFormError(`The server rejected the request: ${message} (at ${pointer}).`);
+      this.showFormError(`The server rejected the request: ${message} (at ${pointer}).${more}`);
       this.rawError.scrollIntoView({ block: 'nearest' });
       this.raw.focus({ preventScroll: true });
     } else {
-      this.showFormError(message);
+      this.showFormError(`${message}${more}`);
     }
   }
 }

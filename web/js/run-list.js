@@ -198,7 +198,7 @@ export class RunList {
     traces.push(...keepOutTraces(sc.constraints));
     const x0 = Array.isArray(sc.initial_state) ? [sc.initial_state[pos[0]], sc.initial_state[pos[1]]] : null;
     if (x0) traces.push(pointTrace('start', 'true start', x0, 'circle-open'));
-    const b = sc.initial_belief;
+    const b = sc.belief || sc.initial_belief;
     try {
       if (b && Array.isArray(b.mean) && Array.isArray(b.cov)) {
         const e = ellipsePoints([b.mean[pos[0]], b.mean[pos[1]]], block(b.cov, pos));
