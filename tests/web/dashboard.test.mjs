@@ -1056,6 +1056,22 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.goto(`${base}/#runs`);
     await page.waitForFunction((ids) => ids.every((id) => document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(id)}"]`)), made);
     assert.equal(await page.isDisabled('#runs-compare'), true);
+    // The list's filters are the API's: an exact name, a status.
+    await page.getByLabel('Name (exactly)').fill('compare B');
+    await page.waitForFunction((id) => {
+      const rows = document.querySelectorAll('#runs-table tbody tr');
+      return rows.length === 1 && rows[0].dataset.runId === id;
+    }, made[1]);
+    assert.deepEqual((await apiJson(base, 'GET', 'v1/runs?name=compare%20B')).body.runs.map((r) => r.id), [made[1]]);
+    await page.getByLabel('Name (exactly)').fill('');
+    await page.selectOption('#runs-filter-status', 'running');
+    await page.waitForFunction(() => document.querySelectorAll('#runs-table tbody tr').length === 0 && !document.getElementById('runs-empty').hidden);
+    assert.match(await page.innerText('#runs-empty'), /matches the filters/);
+    await page.selectOption('#runs-filter-status', 'done');
+    await page.waitForFunction((ids) => ids.every((id) => document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(id)}"]`)), made);
+    const doneTotal = (await apiJson(base, 'GET', 'v1/runs?status=done&limit=1')).body.total;
+    assert.match(await page.innerText('#runs-page'), new RegExp(`\\(${doneTotal} runs\\)`));
+    await page.selectOption('#runs-filter-status', '');
     await page.getByLabel(/^Compare run compare A/).check();
     assert.equal(await page.isDisabled('#runs-compare'), true, 'one run is no comparison');
     await page.getByLabel(/^Compare run compare B/).check();

@@ -176,6 +176,16 @@ export class RunList {
     this.renderScenario();
     document.getElementById('run-form').addEventListener('submit', (ev) => { ev.preventDefault(); this.start(); });
     document.getElementById('runs-refresh').addEventListener('click', () => this.load());
+    // Filters of GET /v1/runs: a status (the API's RunStatus values) and an exact name.
+    this.filterStatus = document.getElementById('runs-filter-status');
+    this.filterName = document.getElementById('runs-filter-name');
+    const statuses = (caps.schemas.RunStatus && caps.schemas.RunStatus.enum) || [];
+    for (const st of statuses) { const o = document.createElement('option'); o.value = st; o.textContent = st; this.filterStatus.append(o); }
+    this.filterStatus.addEventListener('change', () => { this.offset = 0; this.load(); });
+    this.filterName.addEventListener('input', () => {
+      clearTimeout(this.filterTimer);
+      this.filterTimer = setTimeout(() => { this.offset = 0; this.load(); }, 300);
+    });
     this.prev.addEventListener('click', () => { this.offset = Math.max(0, this.offset - PAGE); this.load(); });
     this.next.addEventListener('click', () => { this.offset += PAGE; this.load(); });
   }
@@ -223,7 +233,10 @@ export class RunList {
     // auto-refresh still on its way) is dropped.
     const seq = (this.seq = (this.seq || 0) + 1);
     try {
-      const d = await api('GET', `v1/runs?limit=${PAGE}&offset=${this.offset}`);
+      const q = new URLSearchParams({ limit: String(PAGE), offset: String(this.offset) });
+      if (this.filterStatus.value) q.set('status', this.filterStatus.value);
+      if (this.filterName.value.trim()) q.set('name', this.filterName.value.trim());
+      const d = await api('GET', `v1/runs?${q}`);
       if (seq !== this.seq) return;
       const runs = d.runs || [];
       this.total = typeof d.total === 'number' ? d.total : null;
@@ -260,6 +273,7 @@ export class RunList {
   render(runs) {
     this.tableBody.textContent = '';
     this.empty.hidden = runs.length > 0 || this.offset > 0;
+    this.empty.textContent = this.filterStatus.value || this.filterName.value.trim() ? 'No stored run matches the filters.' : 'No runs stored yet.';
     for (const run of runs) {
       const tr = document.createElement('tr');
       tr.dataset.runId = String(run.id);
