@@ -1117,6 +1117,35 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assertClean('compare');
   });
 
+  test('a running run is cancelled from its page and keeps the repetitions it finished', { timeout: 300_000 }, async () => {
+    phase = 'cancel';
+    const r = await apiJson(base, 'POST', 'v1/runs', { name: 'to cancel', preset: 'kouw2024', agents: ['EFE1'], repetitions: 400, seed: 3 });
+    assert.equal(r.status, 202, JSON.stringify(r.body));
+    const id = r.body.id;
+    await page.goto(`${base}/#runs/${encodeURIComponent(id)}`);
+    await page.locator('#run-cancel').waitFor({ state: 'visible' });
+    // Some repetitions finish first.
+    for (const deadline = Date.now() + 120_000; ;) {
+      const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`)).body;
+      if (run.progress.completed >= 2) break;
+      assert.ok(Date.now() < deadline && run.status !== 'done', `the run finished no repetition in time: ${JSON.stringify(run.progress)}`);
+      await new Promise((res) => setTimeout(res, 100));
+    }
+    await page.click('#run-cancel');
+    await page.waitForFunction(() => /cancelled after \d+ of \d+/.test(document.getElementById('run-detail-status').textContent));
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`)).body;
+    assert.equal(run.status, 'cancelled');
+    assert.ok(run.progress.completed >= 2 && run.progress.completed < run.progress.total, JSON.stringify(run.progress));
+    assert.equal(run.summary.EFE1.repetitions, run.progress.completed);
+    assert.match(await page.innerText('#run-detail-status'), new RegExp(`after ${run.progress.completed} of ${run.progress.total}`));
+    assert.equal(await page.isHidden('#run-cancel'), true);
+    await page.waitForFunction(() => document.querySelector('#run-summary-table td[data-metric="final_distance_mean"]'));
+    close(Number(await page.getAttribute('#run-summary-table tr[data-agent="EFE1"] td[data-metric="final_distance_mean"]', 'data-value')), run.summary.EFE1.final_distance_mean, 'the cancelled run\'s summary');
+    assert.match(await page.innerText('#run-meta'), /cancelled/);
+    await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(id)}`);
+    assertClean('cancel');
+  });
+
   test('a 3-D set-up of the Runs form plots every position component, marks the goal, and its figures export as PNG, SVG and CSV', { timeout: 400_000 }, async () => {
     phase = '3d-run';
     await page.goto(`${base}/#runs`);

@@ -32,6 +32,7 @@ export class RunDetail {
     this.showReps.addEventListener('change', () => { this.repSelect.disabled = !this.showReps.checked; this.renderFigures(); });
     this.repSelect.addEventListener('change', () => this.renderFigures());
     $('run-delete').addEventListener('click', () => this.confirmDelete());
+    $('run-cancel').addEventListener('click', () => this.cancel());
     $('run-download-json').addEventListener('click', () => this.download('json'));
     $('run-download-csv').addEventListener('click', () => this.download('csv'));
     $('run-download-summary-csv').addEventListener('click', () => this.download('summary'));
@@ -80,6 +81,7 @@ export class RunDetail {
     state.eta.add(completed, total, run.status);
     const bar = $('run-detail-progress-bar');
     $('run-detail-progress').hidden = run.status === 'done';
+    $('run-cancel').hidden = TERMINAL.has(run.status);
     bar.max = Math.max(1, total);
     bar.value = Math.min(completed, bar.max);
     $('run-detail-progress-text').textContent = `${run.status}: ${completed} of ${total} repetitions${run.status === 'running' ? `, ${state.eta.text()}` : ''}`;
@@ -88,7 +90,8 @@ export class RunDetail {
       state.timer = setTimeout(() => this.refresh(state), POLL_MS);
       return;
     }
-    this.status.textContent = run.status === 'done' ? '' : `The run ended as ${run.status}.`;
+    this.status.textContent = run.status === 'done' ? ''
+      : (run.status === 'cancelled' ? `The run was cancelled after ${completed} of ${total} repetitions; the summary is of those.` : `The run ended as ${run.status}.`);
     this.renderSummary(run);
     this.fillPlaybackChoices(run);
     try {
@@ -399,6 +402,27 @@ export class RunDetail {
     } finally {
       buttons.forEach((b) => { b.disabled = false; });
       $('run-detail-view').removeAttribute('aria-busy');
+    }
+  }
+
+  // Stops a queued or running run and keeps what it finished (its summary
+  // is of those trials); the page then shows it as cancelled.
+  async cancel() {
+    const state = this.current;
+    if (!state) return;
+    const button = $('run-cancel');
+    button.disabled = true;
+    this.status.textContent = 'Cancelling…';
+    try {
+      await api('POST', `v1/runs/${encodeURIComponent(state.id)}/cancel`);
+      clearTimeout(state.timer);
+      this.trialCache.delete(state.id);
+      await this.refresh(state);
+    } catch (err) {
+      // 409: it had finished meanwhile; the page shows how.
+      if (err.status === 409) { clearTimeout(state.timer); await this.refresh(state); } else this.showError(`Could not cancel the run: ${describeError(err)}`);
+    } finally {
+      button.disabled = false;
     }
   }
 
