@@ -1001,6 +1001,14 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
       closeArrays(t.error_y.array, pts.map((p) => p.summary[t.meta.agent].min_station_distance_se), `${t.name} error bars`);
     }
     await shot('sweep.png');
+    // Its runs side by side: the comparison names what the grid changed.
+    await page.click('#sweep-compare');
+    await page.waitForFunction(() => document.querySelectorAll('#compare-table tbody tr').length === 8);
+    const changed = await page.$$eval('#compare-diff tbody tr', (trs) => trs.map((tr) => tr.dataset.path));
+    assert.ok(changed.includes('/scenario/horizon') && changed.includes('/scenario/model/sensor/R/0/0'), JSON.stringify(changed));
+    assert.ok(!changed.includes('/seed') && !changed.includes('/repetitions'), JSON.stringify(changed));
+    await page.goBack();
+    await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 4 && !document.getElementById('sweep-detail-view').hidden);
     // The list shows it; a run link opens the point's run.
     await page.click('#sweep-detail-view .back-link');
     await page.waitForFunction((id) => document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);

@@ -514,6 +514,10 @@ export class SweepsView {
     const points = sweep.points || [];
     const grid = sweep.grid || [];
     $('sweep-title').textContent = sweep.name || `Sweep ${shortId(sweep.id)}`;
+    // Every point's run side by side in the Runs view's comparison.
+    const live = points.filter((p) => p.status !== 'deleted').map((p) => encodeURIComponent(p.run));
+    $('sweep-compare').href = `#runs/compare/${live.join(',')}`;
+    $('sweep-compare').hidden = live.length < 2;
     // What the sweep is.
     const meta = $('sweep-meta');
     meta.textContent = '';
