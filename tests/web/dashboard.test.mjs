@@ -80,6 +80,27 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     const gd = document.getElementById(elId);
     return gd && gd.data ? JSON.parse(JSON.stringify(gd.data)) : [];
   }, id);
+  // Ticks exactly these agents in the Runs form (earlier flows leave others).
+  const setRunAgents = async (names) => {
+    const boxes = page.locator('#run-form .field[data-path="/agents"] input[type="checkbox"]');
+    for (let i = 0; i < await boxes.count(); i++) {
+      const box = boxes.nth(i);
+      const want = names.includes(await box.getAttribute('value'));
+      if (want !== await box.isChecked()) await box.click();
+    }
+    const agents = JSON.parse(await page.inputValue('#run-raw')).agents.map((a) => (typeof a === 'string' ? a : a.name));
+    assert.deepEqual(agents.sort(), [...names].sort());
+  };
+  // Presses Start run and answers the new run's id, from the 202 itself (older
+  // progress cards stay on the page).
+  const submitRun = async () => {
+    const [created] = await Promise.all([
+      page.waitForResponse((r) => new URL(r.url()).pathname === '/v1/runs' && r.request().method() === 'POST'),
+      page.click('#run-submit'),
+    ]);
+    assert.equal(created.status(), 202, await created.text());
+    return (await created.json()).id;
+  };
   const shot = async (name) => {
     await page.waitForTimeout(300);  // let Plotly finish its transitions
     await page.screenshot({ path: path.join(artifacts, name), fullPage: true });
@@ -114,6 +135,29 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     for (const d of [dbDir, profileDir]) if (d) rmSync(d, { recursive: true, force: true });
   });
 
+  test('the sweep and comparison helpers: linspace, numeric fields as pointers, config differences', async () => {
+    const sweeps = await import(pathToFileURL(path.join(webRoot, 'js', 'sweeps.js')).href);
+    const compare = await import(pathToFileURL(path.join(webRoot, 'js', 'run-compare.js')).href);
+    const forms = await import(pathToFileURL(path.join(webRoot, 'js', 'forms.js')).href);
+    // Evenly spaced, both ends exact, written as typed (0.1 + 0.2 is 0.3).
+    assert.deepEqual(sweeps.linspace(0, 0.3, 4), [0, 0.1, 0.2, 0.3]);
+    assert.deepEqual(sweeps.linspace(1e-6, 1e-4, 3), [1e-6, 5.05e-5, 1e-4]);
+    assert.deepEqual(sweeps.linspace(2, 2, 1), [2]);
+    assert.throws(() => sweeps.axisValues({ mode: 'linspace', from: '1', to: '2', n: '0' }), /how many points/);
+    assert.deepEqual(sweeps.axisValues({ mode: 'list', list: '3, 5 8' }), [3, 5, 8]);
+    // Every number of a config, as a pointer that reads it back (keys with / and ~ escaped).
+    const config = { scenario: { horizon: 5, model: { sensor: { R: [[1e-6, 0], [0, 2e-6]] } } }, 'a/b~c': 7, name: 'x', flag: true };
+    const fields = sweeps.numericFields(config);
+    assert.deepEqual(fields.map(([p]) => p), ['/scenario/horizon', '/scenario/model/sensor/R/0/0', '/scenario/model/sensor/R/0/1', '/scenario/model/sensor/R/1/0', '/scenario/model/sensor/R/1/1', '/a~1b~0c']);
+    for (const [p, v] of fields) assert.equal(forms.getAt(config, p), v, p);
+    assert.equal(sweeps.shortPath('/scenario/model/sensor/R/0/0'), 'R/0/0');
+    assert.equal(sweeps.shortPath('/scenario/constraints/keep_out/0/radius'), 'keep_out/0/radius');
+    // Differences: a changed entry, an added member, nothing for equal ones.
+    const d = compare.configDifferences([{ seed: 1, scenario: { steps: 3, horizon: 3 } }, { seed: 2, scenario: { steps: 3, horizon: 3, constraints: { keep_out: [] } } }]);
+    assert.deepEqual(d, [{ path: '/seed', values: [1, 2] }, { path: '/scenario/constraints/keep_out', values: [undefined, '[]'] }]);
+    assert.deepEqual(compare.configDifferences([{ a: [1, 2] }, { a: [1, 2] }]), []);
+  });
+
   test('the page loads with no console errors and no failed requests, and is keyboard-usable', { timeout: 60_000 }, async () => {
     phase = 'load';
     await page.goto(`${base}/`, { waitUntil: 'load' });
@@ -140,11 +184,11 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assert.equal(await page.isVisible('#panel-landscape'), true);
     assert.equal(await page.isVisible('#panel-plan'), false);
     await page.keyboard.press('End');
-    await selected('tab-runs');
+    await selected('tab-sweeps');
     await page.keyboard.press('Home');
     await selected('tab-plan');
     await page.keyboard.press('ArrowLeft');
-    await selected('tab-runs');
+    await selected('tab-sweeps');
     await page.keyboard.press('ArrowRight');
     await selected('tab-plan');
     // Every visible input has a label.
@@ -379,7 +423,7 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
       for (const v of Object.values(summaryByAgent(body.summary))) { delete v.trajectory; delete v.true_mean; delete v.true_se; delete v.estimate_mean; delete v.estimate_se; }
       await route.fulfill({ response: res, json: body });
     });
-    await page.click('.back-link');
+    await page.click('#run-detail-view .back-link');
     await page.waitForFunction(() => !document.getElementById('runs-list-view').hidden);
     await page.goto(`${base}/#runs/${encodeURIComponent(runId)}`);
     await page.waitForFunction(() => (document.getElementById('run-plot').data || []).filter((t) => t.meta && t.meta.kind === 'mean-true' && t.meta.source === 'trajectories').length === 3);
@@ -715,6 +759,457 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assert.match(readFileSync(await svg.path(), 'utf8').slice(0, 400), /<svg/);
     await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(runId)}`);
     assertClean('custom-run');
+  });
+
+  test('keep-out disks are placed on the plot, planned around, reported per step and carried into a run', { timeout: 400_000 }, async () => {
+    phase = 'keep-out';
+    await page.click('#tab-plan');
+    await page.click('#plan-reset');
+    await page.click('#plan-clear');
+    const form = page.locator('#plan-form');
+    const disksField = form.locator('.field[data-path="/constraints/keep_out"]');
+    await disksField.getByRole('button', { name: 'Add a keep-out disk' }).click();
+    let req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.deepEqual(req.constraints.keep_out, [{ center: [0, 0], radius: 0.3 }]);
+    const pixel = (x, y) => page.evaluate(([px, py]) => {
+      const gd = document.getElementById('plan-plot');
+      const fl = gd._fullLayout;
+      const r = gd.getBoundingClientRect();
+      return [r.left + fl.xaxis._offset + fl.xaxis.l2p(px), r.top + fl.yaxis._offset + fl.yaxis.l2p(py)];
+    }, [x, y]);
+    const drag = async ([ax, ay], [bx, by]) => {
+      await page.mouse.move(ax, ay);
+      await page.mouse.down();
+      await page.mouse.move((ax + bx) / 2, (ay + by) / 2, { steps: 4 });
+      await page.mouse.move(bx, by, { steps: 4 });
+      await page.mouse.up();
+    };
+    // Drag the disk's centre from the station to (0.5, 0), then its rim to radius 0.2.
+    await page.selectOption('#plan-place', 'keepout:0');
+    await drag(await pixel(0, 0), await pixel(0.5, 0));
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    const c = req.constraints.keep_out[0].center;
+    assert.ok(Math.abs(c[0] - 0.5) < 0.05 && Math.abs(c[1]) < 0.05, `centre dragged to ${c}`);
+    await page.selectOption('#plan-place', 'keepout-radius:0');
+    await drag(await pixel(c[0] + 0.25, c[1]), await pixel(c[0] + 0.2, c[1]));
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.ok(Math.abs(req.constraints.keep_out[0].radius - 0.2) < 0.05, `radius dragged to ${req.constraints.keep_out[0].radius}`);
+    // The disk drawn is the request's.
+    const disk = (await plotData('plan-plot')).find((d) => d.meta && d.meta.kind === 'keep_out');
+    const drawnR = Math.max(...disk.x) - req.constraints.keep_out[0].center[0];
+    assert.ok(Math.abs(drawnR - req.constraints.keep_out[0].radius) < 1e-9, `drawn radius ${drawnR}`);
+    // The typed field follows, and the maximum probability is typed.
+    assert.match(await disksField.locator('textarea').inputValue(), new RegExp(`^${c[0]}  ${c[1]}  ${req.constraints.keep_out[0].radius}$`));
+    await form.getByLabel(/Maximum probability of being in a disk/).fill('0.2');
+    await page.selectOption('#plan-place', '');
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelectorAll('#plan-table tbody tr').length === 1);
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.equal(req.constraints.max_probability, 0.2);
+    const direct = await apiJson(base, 'POST', 'v1/plan', req);
+    assert.equal(direct.status, 200, JSON.stringify(direct.body));
+    const ko = direct.body.keep_out;
+    assert.equal(direct.body.solver.status, 'converged', direct.body.solver.message);
+    assert.ok(ko.satisfied && ko.largest_probability <= 0.2);
+    const row = page.locator('#plan-table tbody tr').first();
+    close(Number(await row.locator('td.num[data-value]').getAttribute('data-value')), ko.largest_probability, 'largest keep-out probability in the table');
+    // Per step: the bound on the terms figure and in the hover of the means.
+    const bars = await plotData('plan-bars');
+    const pk = bars.find((d) => d.meta && d.meta.kind === 'keep-out-probability');
+    closeArrays(pk.y, direct.body.steps.map((st) => st.keep_out_probability), 'per-step keep-out probability');
+    assert.equal(bars.find((d) => d.meta && d.meta.kind === 'keep-out-limit').y[0], 0.2);
+    const means = (await plotData('plan-plot')).find((d) => d.meta && d.meta.kind === 'plan-means');
+    closeArrays(means.customdata.map((cd) => cd[1]), direct.body.steps.map((st) => st.keep_out_probability), 'hover keep-out probability');
+    // A second disk on the start, typed: no plan can keep it, and the page says so.
+    const text = await disksField.locator('textarea').inputValue();
+    await disksField.locator('textarea').fill(`${text}\n0 -1 0.5`);
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelectorAll('#plan-table tbody tr').length === 2);
+    const bad = page.locator('#plan-table tbody tr').nth(1);
+    assert.equal(await bad.locator('td[data-status]').getAttribute('data-status'), 'infeasible');
+    assert.match(await page.innerText('#plan-status'), /infeasible.*least-violating plan/);
+    const badDirect = await apiJson(base, 'POST', 'v1/plan', JSON.parse(await page.inputValue('#plan-raw')));
+    assert.equal(badDirect.body.solver.status, 'infeasible');
+    close(Number(await bad.locator('td.num[data-value]').getAttribute('data-value')), badDirect.body.keep_out.largest_probability, 'infeasible plan\'s largest probability');
+    assert.equal(await bad.locator('td.violated').count(), 1);
+    await shot('plan-keep-out.png');
+    // A radius the API refuses is shown at the disks' field.
+    await disksField.locator('textarea').fill(`${text}\n0 -1 -0.5`);
+    phase = 'keep-out-422';
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelector('#plan-form .field[data-path="/constraints/keep_out"]').classList.contains('has-error'));
+    assert.match(await disksField.locator('.field-error').innerText(), /radius|positive|> ?0/i);
+    // Two mistakes in one request: the answer lists both, and each shows at its field.
+    const horizonField = form.locator('.field[data-path="/horizon"]');
+    await horizonField.locator('input').fill('0');
+    await page.click('#plan-submit');
+    await page.waitForFunction(() => document.querySelector('#plan-form .field[data-path="/horizon"]').classList.contains('has-error'));
+    const twice = await apiJson(base, 'POST', 'v1/plan', JSON.parse(await page.inputValue('#plan-raw')));
+    assert.equal(twice.status, 422);
+    const byPointer = Object.fromEntries(twice.body.error.details.map((d) => [d.path, d.message]));
+    assert.equal(await horizonField.locator('.field-error').innerText(), byPointer['/horizon']);
+    assert.equal(await disksField.locator('.field-error').innerText(), byPointer['/constraints/keep_out/1/radius']);
+    assert.equal(await disksField.evaluate((el) => el.classList.contains('has-error')), true);
+    await horizonField.locator('input').fill('5');
+    phase = 'keep-out';
+    // Remove the second disk with its button.
+    await disksField.getByRole('button', { name: /Remove keep-out disk 2/ }).click();
+    req = JSON.parse(await page.inputValue('#plan-raw'));
+    assert.equal(req.constraints.keep_out.length, 1);
+
+    // The set-up as a run: the disk goes with it, the run page draws it and
+    // reports each agent's collision fraction; so does the list's headline.
+    await page.click('#plan-to-run');
+    await page.waitForFunction(() => window.location.hash === '#runs');
+    await page.getByLabel('Repetitions per agent').fill('3');
+    await page.getByLabel('Steps per trajectory').fill('4');
+    const runReq = JSON.parse(await page.inputValue('#run-raw'));
+    assert.deepEqual(runReq.scenario.constraints, req.constraints);
+    const scen = (await plotData('run-scenario-plot')).find((d) => d.meta && d.meta.kind === 'keep_out');
+    assert.ok(scen, 'the run form\'s set-up draws the disk');
+    const runId = await submitRun();
+    const card = page.locator(`.progress-card[data-run-id="${runId}"]`);
+    await card.waitFor();
+    await page.waitForFunction((id) => {
+      const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
+      return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
+    }, runId, { timeout: 300_000, polling: 200 });
+    assert.equal(await card.getAttribute('data-status'), 'done', await card.innerText());
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(runId)}`)).body;
+    assert.deepEqual(run.config.scenario.constraints.keep_out, req.constraints.keep_out);
+    await page.click('#runs-refresh');
+    await page.waitForFunction((id) => {
+      const tr = document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(id)}"]`);
+      return tr && tr.querySelector('.collision');
+    }, runId);
+    const list = (await apiJson(base, 'GET', 'v1/runs?limit=10')).body.runs.find((r) => r.id === runId);
+    for (const [agent, h] of Object.entries(list.headline)) {
+      assert.equal(typeof h.collision_fraction, 'number', `${agent}: the headline carries the collision fraction`);
+      close(Number(await page.getAttribute(`#runs-table tr[data-run-id="${runId}"] .headline div[data-agent="${agent}"] .collision`, 'data-value')), h.collision_fraction, `${agent} headline collisions`);
+      close(Number(await page.getAttribute(`#runs-table tr[data-run-id="${runId}"] .headline div[data-agent="${agent}"] .final`, 'data-value')), h.final_distance_mean, `${agent} headline final distance`);
+      close(h.collision_fraction, run.summary[agent].collision_fraction, `${agent} headline = summary`);
+    }
+    await card.getByRole('link', { name: 'Open' }).click();
+    await page.waitForFunction(() => document.querySelectorAll('#run-summary-table td[data-metric="collision_fraction"]').length > 0);
+    for (const [agent, stats] of Object.entries(run.summary)) {
+      close(Number(await page.getAttribute(`#run-summary-table tr[data-agent="${agent}"] td[data-metric="collision_fraction"]`, 'data-value')), stats.collision_fraction, `${agent} collision fraction`);
+    }
+    await page.waitForFunction(() => (document.getElementById('run-plot').data || []).some((t) => t.meta && t.meta.kind === 'keep_out'));
+    const runDisk = (await plotData('run-plot')).find((d) => d.meta && d.meta.kind === 'keep_out');
+    close(Math.max(...runDisk.x), req.constraints.keep_out[0].center[0] + req.constraints.keep_out[0].radius, 'the run figure\'s disk');
+    await shot('run-keep-out.png');
+    assertClean('keep-out');
+  });
+
+  test('a sweep is made from a run\'s set-up over two axes, drawn against its grid, and deleted', { timeout: 500_000 }, async () => {
+    phase = 'sweep';
+    // Ten tiny sweeps first (one point each), so that the list has two pages.
+    const tiny = [];
+    for (let k = 1; k <= 10; k++) {
+      const r = await apiJson(base, 'POST', 'v1/sweeps', {
+        name: `tiny ${String(k).padStart(2, '0')}`, base: { preset: 'kouw2024', agents: ['EFE1'], repetitions: 1, scenario: { steps: 1 } }, grid: [{ path: '/seed', values: [k] }],
+      });
+      assert.equal(r.status, 202, JSON.stringify(r.body));
+      tiny.push(r.body.id);
+    }
+    // A small run of the paper's preset, from the form.
+    await page.click('#tab-runs');
+    await page.locator('#run-form .field[data-path="/preset#choice"] select').selectOption('kouw2024');
+    await page.getByLabel('Name', { exact: true }).fill('sweep base');
+    await page.getByLabel('Repetitions per agent').fill('2');
+    await page.getByLabel('Steps per trajectory').fill('3');
+    await setRunAgents(['EFE1', 'EFE2']);
+    // The form's own set-up can be a sweep's base too: its fields are offered.
+    await page.click('#run-to-sweep');
+    await page.waitForFunction(() => document.getElementById('sweep-base').value === 'form'
+      && [...document.querySelectorAll('#sweep-paths option')].some((o) => o.value === '/scenario/steps'));
+    const fromForm = await page.$$eval('#sweep-paths option', (os) => os.map((o) => o.value));
+    const formRequest = JSON.parse(await page.evaluate(() => document.getElementById('run-raw').value));
+    assert.ok(['/repetitions', '/seed', '/scenario/steps'].every((p) => fromForm.includes(p)), JSON.stringify(fromForm));
+    assert.equal(formRequest.scenario.steps, 3);
+    await page.click('#tab-runs');
+    const runId = await submitRun();
+    const card = page.locator(`.progress-card[data-run-id="${runId}"]`);
+    await card.waitFor();
+    await page.waitForFunction((id) => {
+      const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
+      return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
+    }, runId, { timeout: 300_000, polling: 200 });
+    await card.getByRole('link', { name: 'Open' }).click();
+    await page.waitForFunction(() => document.querySelectorAll('#run-summary-table tbody tr[data-agent]').length === 2);
+    // Its page hands its normalised config to the Sweeps view.
+    await page.click('#run-sweep');
+    await page.waitForFunction(() => window.location.hash === '#sweeps');
+    await page.waitForFunction(() => /^given$/.test(document.getElementById('sweep-base').value) && document.querySelectorAll('#sweep-paths option').length > 10);
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(runId)}`)).body;
+    const offered = await page.$$eval('#sweep-paths option', (os) => os.map((o) => o.value));
+    assert.ok(offered.includes('/scenario/horizon') && offered.includes('/scenario/model/sensor/R/0/0'), JSON.stringify(offered.slice(0, 20)));
+    assert.equal(offered.length, JSON.stringify(run.config).match(/-?\d+(\.\d+)?([eE][-+]?\d+)?(?=[,\]}])/g).length, 'every number of the config is offered');
+    await page.getByLabel('Sweep name').fill('horizon and noise');
+    await page.getByLabel('Field of axis 1').selectOption('/scenario/horizon');
+    await page.getByLabel('Values of axis 1 (comma-separated)').fill('2, 0');
+    await page.click('#sweep-add-axis');
+    await page.getByLabel('Field of axis 2').selectOption('/scenario/model/sensor/R/0/0');
+    await page.getByLabel('Values of axis 2 given as').selectOption('linspace');
+    await page.getByLabel('From (axis 2)').fill('1e-6');
+    await page.getByLabel('To (axis 2)').fill('1e-4');
+    await page.getByLabel('Points (axis 2)').fill('2');
+    assert.match(await page.innerText('#sweep-points'), /^4 grid points/);
+    // A horizon of 0 makes no valid run: the server says so at that value, next to the axis.
+    phase = 'sweep-422';
+    await page.click('#sweep-submit');
+    await page.waitForFunction(() => document.querySelector('.axis-card[data-axis="0"]').classList.contains('has-error'));
+    assert.match(await page.innerText('.axis-card[data-axis="0"] .axis-error'), /\/grid\/0\/values\/1/);
+    phase = 'sweep';
+    await page.getByLabel('Values of axis 1 (comma-separated)').fill('2, 4');
+    await page.click('#sweep-submit');
+    await page.waitForFunction(() => /^#sweeps\/./.test(window.location.hash));
+    const sweepId = decodeURIComponent((await page.evaluate(() => window.location.hash)).split('/')[1]);
+    // Every point's run ends; the page follows.
+    await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 4
+      && [...document.querySelectorAll('#sweep-table tbody tr')].every((tr) => /done/.test(tr.innerText)), null, { timeout: 400_000, polling: 500 });
+    const sweep = (await apiJson(base, 'GET', `v1/sweeps/${encodeURIComponent(sweepId)}`)).body;
+    assert.deepEqual(sweep.grid.map((g) => g.path), ['/scenario/horizon', '/scenario/model/sensor/R/0/0']);
+    assert.deepEqual(sweep.grid[1].values, [1e-6, 1e-4]);
+    assert.equal(sweep.points.length, 4);
+    await page.waitForFunction(() => (document.getElementById('sweep-plot').data || []).filter((t) => t.meta && t.meta.kind === 'sweep-heatmap').length === 2);
+    // The table: per point its values, its run, and the metric the server summarised.
+    for (const p of sweep.points) {
+      const row = page.locator(`#sweep-table tbody tr[data-point="${p.index}"]`);
+      assert.equal(await row.locator('td[data-axis="0"]').innerText(), String(p.values[0]));
+      assert.equal(await row.getByRole('link').getAttribute('href'), `#runs/${p.run}`);
+      for (const agent of ['EFE1', 'EFE2']) close(Number(await row.locator(`td[data-agent="${agent}"]`).getAttribute('data-value')), p.summary[agent].final_distance_mean, `point ${p.index} ${agent}`);
+    }
+    // The heat map of each agent holds the summaries at their grid cells.
+    const heat = (await plotData('sweep-plot')).filter((t) => t.meta && t.meta.kind === 'sweep-heatmap');
+    for (const t of heat) {
+      for (const p of sweep.points) {
+        const i = sweep.grid[0].values.indexOf(p.values[0]);
+        const j = sweep.grid[1].values.indexOf(p.values[1]);
+        close(t.z[j][i], p.summary[t.meta.agent].final_distance_mean, `heat map ${t.meta.agent} at ${p.values}`);
+      }
+    }
+    await shot('sweep-heatmap.png');
+    // Lines against the horizon, one per agent and noise level, with standard-error bars.
+    await page.selectOption('#sweep-metric', 'min_station_distance_mean');
+    await page.selectOption('#sweep-figure', 'lines:0');
+    await page.waitForFunction(() => (document.getElementById('sweep-plot').data || []).filter((t) => t.meta && t.meta.kind === 'sweep-line').length === 4);
+    for (const t of (await plotData('sweep-plot')).filter((d) => d.meta && d.meta.kind === 'sweep-line')) {
+      const pts = sweep.points.filter((p) => p.values[1] === t.meta.others[0]).sort((a, b) => a.values[0] - b.values[0]);
+      assert.deepEqual(t.x, pts.map((p) => p.values[0]));
+      closeArrays(t.y, pts.map((p) => p.summary[t.meta.agent].min_station_distance_mean), `${t.name} line`);
+      closeArrays(t.error_y.array, pts.map((p) => p.summary[t.meta.agent].min_station_distance_se), `${t.name} error bars`);
+    }
+    await shot('sweep.png');
+    // Its runs side by side: the comparison names what the grid changed.
+    await page.click('#sweep-compare');
+    await page.waitForFunction(() => document.querySelectorAll('#compare-table tbody tr').length === 8);
+    const changed = await page.$$eval('#compare-diff tbody tr', (trs) => trs.map((tr) => tr.dataset.path));
+    assert.ok(changed.includes('/scenario/horizon') && changed.includes('/scenario/model/sensor/R/0/0'), JSON.stringify(changed));
+    assert.ok(!changed.includes('/seed') && !changed.includes('/repetitions'), JSON.stringify(changed));
+    await page.goBack();
+    await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 4 && !document.getElementById('sweep-detail-view').hidden);
+    // The list shows it; a run link opens the point's run.
+    await page.click('#sweep-detail-view .back-link');
+    await page.waitForFunction((id) => document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
+    assert.match(await page.innerText(`#sweeps-table tbody tr[data-sweep-id="${sweepId}"]`), /horizon and noise[\s\S]*\b4\b/);
+    // Paged, newest first: ours and nine tiny ones, then the oldest tiny one.
+    await page.waitForFunction(() => /page 1 of 2 \(11 sweeps\)/.test(document.getElementById('sweeps-page').textContent));
+    assert.deepEqual(await page.$$eval('#sweeps-table tbody tr th a', (as) => as.map((a) => a.textContent)),
+      ['horizon and noise', ...Array.from({ length: 9 }, (_, k) => `tiny ${String(10 - k).padStart(2, '0')}`)]);
+    assert.equal(await page.isDisabled('#sweeps-prev'), true);
+    await page.click('#sweeps-next');
+    await page.waitForFunction(() => /page 2 of 2/.test(document.getElementById('sweeps-page').textContent));
+    assert.deepEqual(await page.$$eval('#sweeps-table tbody tr th a', (as) => as.map((a) => a.textContent)), ['tiny 01']);
+    assert.equal(await page.isDisabled('#sweeps-next'), true);
+    await page.click('#sweeps-prev');
+    await page.waitForFunction((id) => /page 1 of 2/.test(document.getElementById('sweeps-page').textContent)
+      && document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
+    await page.click(`#sweeps-table tbody tr[data-sweep-id="${sweepId}"] a.button`);
+    await page.waitForFunction(() => document.querySelectorAll('#sweep-table tbody tr').length === 4);
+    // Delete with confirmation: the sweep and its runs go.
+    await page.click('#sweep-delete');
+    await page.locator('#confirm-dialog').waitFor({ state: 'visible' });
+    assert.match(await page.innerText('#confirm-title'), /Delete sweep/);
+    await page.click('#confirm-ok');
+    await page.waitForFunction(() => window.location.hash === '#sweeps');
+    assert.equal((await apiJson(base, 'GET', `v1/sweeps/${encodeURIComponent(sweepId)}`)).status, 404);
+    for (const p of sweep.points) assert.equal((await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(p.run)}`)).status, 404, `run ${p.run} removed`);
+    await page.waitForFunction((id) => !document.querySelector(`#sweeps-table tbody tr[data-sweep-id="${CSS.escape(id)}"]`), sweepId);
+    await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(runId)}`);
+    for (const id of tiny) assert.equal((await apiJson(base, 'DELETE', `v1/sweeps/${encodeURIComponent(id)}`)).status, 204);
+    assertClean('sweep');
+  });
+
+  test('two runs ticked in the list are compared: summaries side by side, mean paths on one figure, config differences', { timeout: 400_000 }, async () => {
+    phase = 'compare';
+    const common = { preset: 'kouw2024', agents: ['EFE1', 'EFE2'], repetitions: 2 };
+    const made = [];
+    for (const [name, extra] of [['compare A', { seed: 1, scenario: { steps: 3, horizon: 3 } }],
+      ['compare B', { seed: 2, scenario: { steps: 3, horizon: 5, constraints: { keep_out: [{ center: [0.5, 0], radius: 0.2 }], max_probability: 0.2 } } }]]) {
+      const r = await apiJson(base, 'POST', 'v1/runs', { name, ...common, ...extra });
+      assert.equal(r.status, 202, JSON.stringify(r.body));
+      made.push(r.body.id);
+    }
+    const deadline = Date.now() + 300_000;
+    for (const id of made) {
+      for (;;) {
+        const r = await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`);
+        if (['done', 'failed', 'cancelled'].includes(r.body.status)) { assert.equal(r.body.status, 'done'); break; }
+        assert.ok(Date.now() < deadline, `run ${id} did not end`);
+        await new Promise((res) => setTimeout(res, 200));
+      }
+    }
+    const runs = await Promise.all(made.map(async (id) => (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`)).body));
+    await page.goto(`${base}/#runs`);
+    await page.waitForFunction((ids) => ids.every((id) => document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(id)}"]`)), made);
+    assert.equal(await page.isDisabled('#runs-compare'), true);
+    // The list's filters are the API's: an exact name, a status.
+    await page.getByLabel('Name (exactly)').fill('compare B');
+    await page.waitForFunction((id) => {
+      const rows = document.querySelectorAll('#runs-table tbody tr');
+      return rows.length === 1 && rows[0].dataset.runId === id;
+    }, made[1]);
+    assert.deepEqual((await apiJson(base, 'GET', 'v1/runs?name=compare%20B')).body.runs.map((r) => r.id), [made[1]]);
+    await page.getByLabel('Name (exactly)').fill('');
+    await page.selectOption('#runs-filter-status', 'running');
+    await page.waitForFunction(() => document.querySelectorAll('#runs-table tbody tr').length === 0 && !document.getElementById('runs-empty').hidden);
+    assert.match(await page.innerText('#runs-empty'), /matches the filters/);
+    await page.selectOption('#runs-filter-status', 'done');
+    await page.waitForFunction((ids) => ids.every((id) => document.querySelector(`#runs-table tbody tr[data-run-id="${CSS.escape(id)}"]`)), made);
+    const doneTotal = (await apiJson(base, 'GET', 'v1/runs?status=done&limit=1')).body.total;
+    assert.match(await page.innerText('#runs-page'), new RegExp(`\\(${doneTotal} runs\\)`));
+    await page.selectOption('#runs-filter-status', '');
+    await page.getByLabel(/^Compare run compare A/).check();
+    assert.equal(await page.isDisabled('#runs-compare'), true, 'one run is no comparison');
+    await page.getByLabel(/^Compare run compare B/).check();
+    assert.equal(await page.innerText('#runs-compare'), 'Compare selected (2)');
+    await page.click('#runs-compare');
+    await page.waitForFunction(() => /^#runs\/compare\//.test(window.location.hash));
+    await page.waitForFunction(() => document.querySelectorAll('#compare-table tbody tr').length === 4);
+    for (const run of runs) {
+      for (const [agent, stats] of Object.entries(run.summary)) {
+        for (const metric of METRICS) {
+          close(Number(await page.getAttribute(`#compare-table tr[data-agent="${agent}"][data-run="${run.id}"] td[data-metric="${metric}"]`, 'data-value')), stats[metric], `${run.name} ${agent} ${metric}`);
+        }
+      }
+    }
+    // Run B has keep-out disks: its collision fractions are in the table.
+    for (const [agent, stats] of Object.entries(runs[1].summary)) {
+      close(Number(await page.getAttribute(`#compare-table tr[data-agent="${agent}"][data-run="${runs[1].id}"] td[data-metric="collision_fraction"]`, 'data-value')), stats.collision_fraction, `${agent} collisions`);
+    }
+    const fig = await plotData('compare-plot');
+    const means = fig.filter((d) => d.meta && d.meta.kind === 'compare-mean');
+    assert.equal(means.length, 4);
+    for (const t of means) {
+      const run = runs.find((r) => r.id === t.meta.run);
+      const tj = run.summary[t.meta.agent].trajectory;
+      closeArrays(t.x, tj.true_mean.map((p) => p[0]), `${run.name} ${t.meta.agent} x1`);
+      closeArrays(t.y, tj.true_mean.map((p) => p[1]), `${run.name} ${t.meta.agent} x2`);
+      assert.equal(t.line.color, AGENT_COLORS[t.meta.agent]);
+    }
+    assert.equal(new Set(means.map((t) => t.line.dash)).size, 2, 'one line style per run');
+    assert.ok(fig.some((d) => d.meta && d.meta.kind === 'keep_out' && d.meta.run === runs[1].id), 'run B\'s disk is drawn');
+    assert.ok(fig.some((d) => d.meta && d.meta.kind === 'goal'), 'the goal is marked');
+    // The differences: the name, the seed, the horizon and the disks; not the steps.
+    const diff = await page.$$eval('#compare-diff tbody tr', (trs) => trs.map((tr) => [tr.dataset.path, ...[...tr.querySelectorAll('td')].map((td) => td.textContent)]));
+    const byPath = Object.fromEntries(diff.map(([p, ...v]) => [p, v]));
+    assert.deepEqual(byPath['/seed'], ['1', '2']);
+    assert.deepEqual(byPath['/scenario/horizon'], ['3', '5']);
+    assert.deepEqual(byPath['/name'], ['compare A', 'compare B']);
+    assert.deepEqual(byPath['/scenario/constraints/keep_out/0/radius'], ['(absent)', '0.2']);
+    assert.equal(byPath['/scenario/steps'], undefined);
+    assert.equal(byPath['/scenario/model/sensor/R/0/0'], undefined);
+    await shot('compare.png');
+    for (const id of made) await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(id)}`);
+    assertClean('compare');
+  });
+
+  test('a running run is cancelled from its page and keeps the repetitions it finished', { timeout: 300_000 }, async () => {
+    phase = 'cancel';
+    const r = await apiJson(base, 'POST', 'v1/runs', { name: 'to cancel', preset: 'kouw2024', agents: ['EFE1'], repetitions: 400, seed: 3 });
+    assert.equal(r.status, 202, JSON.stringify(r.body));
+    const id = r.body.id;
+    await page.goto(`${base}/#runs/${encodeURIComponent(id)}`);
+    await page.locator('#run-cancel').waitFor({ state: 'visible' });
+    // Some repetitions finish first.
+    for (const deadline = Date.now() + 120_000; ;) {
+      const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`)).body;
+      if (run.progress.completed >= 2) break;
+      assert.ok(Date.now() < deadline && run.status !== 'done', `the run finished no repetition in time: ${JSON.stringify(run.progress)}`);
+      await new Promise((res) => setTimeout(res, 100));
+    }
+    await page.click('#run-cancel');
+    await page.waitForFunction(() => /cancelled after \d+ of \d+/.test(document.getElementById('run-detail-status').textContent));
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(id)}`)).body;
+    assert.equal(run.status, 'cancelled');
+    assert.ok(run.progress.completed >= 2 && run.progress.completed < run.progress.total, JSON.stringify(run.progress));
+    assert.equal(run.summary.EFE1.repetitions, run.progress.completed);
+    assert.match(await page.innerText('#run-detail-status'), new RegExp(`after ${run.progress.completed} of ${run.progress.total}`));
+    assert.equal(await page.isHidden('#run-cancel'), true);
+    await page.waitForFunction(() => document.querySelector('#run-summary-table td[data-metric="final_distance_mean"]'));
+    close(Number(await page.getAttribute('#run-summary-table tr[data-agent="EFE1"] td[data-metric="final_distance_mean"]', 'data-value')), run.summary.EFE1.final_distance_mean, 'the cancelled run\'s summary');
+    assert.match(await page.innerText('#run-meta'), /cancelled/);
+    await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(id)}`);
+    assertClean('cancel');
+  });
+
+  test('a 3-D set-up of the Runs form plots every position component, marks the goal, and its figures export as PNG, SVG and CSV', { timeout: 400_000 }, async () => {
+    phase = '3d-run';
+    await page.goto(`${base}/#runs`);
+    await page.waitForFunction(() => document.body.dataset.ready === 'true');
+    const form = page.locator('#run-form');
+    await form.locator('.field[data-path="/preset#choice"] select').selectOption('custom');
+    await form.locator('.field[data-path="/scenario/model/dynamics#choice"] select').selectOption('double_integrator_3d');
+    await form.locator('.field[data-path="/scenario/model/sensor/type"] select').selectOption('range_bearing_elevation');
+    await page.getByLabel('Name', { exact: true }).fill('3-D run');
+    await page.getByLabel('Repetitions per agent').fill('2');
+    await page.getByLabel('Steps per trajectory').fill('3');
+    await setRunAgents(['EFE2']);
+    const request = JSON.parse(await page.inputValue('#run-raw'));
+    assert.equal(request.scenario.initial_state.length, 6);
+    assert.equal(request.scenario.model.sensor.R.length, 3, 'R is 3 x 3 for range, azimuth, elevation');
+    assert.equal(request.scenario.goal.cov.length, 3);
+    const runId = await submitRun();
+    const card = page.locator(`.progress-card[data-run-id="${runId}"]`);
+    await card.waitFor();
+    await page.waitForFunction((id) => {
+      const el = document.querySelector(`.progress-card[data-run-id="${CSS.escape(id)}"]`);
+      return el && ['done', 'failed', 'cancelled'].includes(el.dataset.status);
+    }, runId, { timeout: 300_000, polling: 200 });
+    assert.equal(await card.getAttribute('data-status'), 'done', await card.innerText());
+    await card.getByRole('link', { name: 'Open' }).click();
+    await page.waitForFunction(() => (document.getElementById('run-time-plot').data || []).some((t) => t.meta && t.meta.kind === 'time-mean' && t.meta.component === 2));
+    const run = (await apiJson(base, 'GET', `v1/runs/${encodeURIComponent(runId)}`)).body;
+    const tj = run.summary.EFE2.trajectory;
+    const time = await plotData('run-time-plot');
+    for (const c of [0, 1, 2]) {
+      const t = time.find((d) => d.meta && d.meta.kind === 'time-mean' && d.meta.component === c);
+      closeArrays(t.y, tj.true_mean.map((p) => p[c]), `x${c + 1} per step`);
+    }
+    await shot('run-3d.png');
+    const titles = await page.evaluate(() => {
+      const gd = document.getElementById('run-time-plot');
+      return [gd._fullLayout.yaxis.title.text, gd._fullLayout.yaxis2.title.text, gd._fullLayout.yaxis3.title.text];
+    });
+    assert.deepEqual(titles, ['x1', 'x2', 'x3']);
+    const fig = await plotData('run-plot');
+    const goal = fig.find((d) => d.meta && d.meta.kind === 'goal');
+    assert.deepEqual([goal.x[0], goal.y[0]], run.config.scenario.goal_position.slice(0, 2));
+    // Exports from the mode bar: PNG and SVG made in the browser, the data as CSV; nothing that uploads.
+    await page.hover('#run-time-plot');
+    const buttons = await page.$$eval('#run-time-plot .modebar-btn', (bs) => bs.map((b) => b.getAttribute('data-title')));
+    assert.ok(!buttons.some((t) => /cloud|chart studio|share|edit in/i.test(t || '')), JSON.stringify(buttons));
+    const png = page.locator('#run-time-plot .modebar-btn[data-title="Download plot as a PNG"]');
+    const [pngFile] = await Promise.all([page.waitForEvent('download'), png.click()]);
+    assert.deepEqual([...readFileSync(await pngFile.path()).subarray(0, 4)], [0x89, 0x50, 0x4e, 0x47], 'a PNG file');
+    const [svgFile] = await Promise.all([page.waitForEvent('download'), page.click('#run-time-plot .modebar-btn[data-title="Download as SVG"]')]);
+    assert.match(readFileSync(await svgFile.path(), 'utf8').slice(0, 400), /<svg/);
+    const [csvFile] = await Promise.all([page.waitForEvent('download'), page.click('#run-time-plot .modebar-btn[data-title="Download the data as CSV"]')]);
+    const rows = readFileSync(await csvFile.path(), 'utf8').trim().split('\n').filter((l) => l.includes('time-mean'));
+    assert.equal(rows.length, 3 * tj.true_mean.length, 'every component of every step');
+    await apiJson(base, 'DELETE', `v1/runs/${encodeURIComponent(runId)}`);
+    assertClean('3d-run');
   });
 
   test('the Accuracy view shows the moments of /v1/moments side by side and the error map', { timeout: 300_000 }, async () => {

@@ -66,7 +66,7 @@ export function matrixText(m) {
   return m.map((row) => row.map(numText).join('  ')).join('\n');
 }
 
-class InputError extends Error {}
+export class InputError extends Error {}
 
 function parseNumber(text, what = 'a number') {
   const t = text.trim();
@@ -274,6 +274,13 @@ export class RequestForm {
       entry.inputs.push(input);
     }
     if (help) wrap.append(help);
+    // Buttons that act on the request (add or remove an entry), rebuilt as
+    // the request changes: field.buttons(request) -> [{label, aria, run(request)}].
+    if (field.buttons) {
+      entry.buttonBox = document.createElement('div');
+      entry.buttonBox.className = 'field-buttons';
+      wrap.append(entry.buttonBox);
+    }
     wrap.append(error);
     this.controls.set(field.path, entry);
     return wrap;
@@ -407,11 +414,31 @@ export class RequestForm {
         entry.labelNode.textContent = field.kind === 'checkbox' ? ` ${t}` : t;
       }
       if (typeof field.help === 'function' && entry.help) entry.help.textContent = field.help(this.request);
+      if (entry.buttonBox) this.fillButtons(entry);
     }
     // Hide a group whose fields are all hidden.
     for (const fs of this.container.querySelectorAll('fieldset.group')) {
       const fields = [...fs.querySelectorAll(':scope > .field')];
       fs.hidden = fields.length > 0 && fields.every((f) => f.hidden);
+    }
+  }
+
+  fillButtons(entry) {
+    entry.buttonBox.textContent = '';
+    for (const b of entry.field.buttons(this.request)) {
+      const button = document.createElement('button');
+      button.type = 'button';
+      button.className = 'small';
+      button.textContent = b.label;
+      if (b.aria) button.setAttribute('aria-label', b.aria);
+      button.addEventListener('click', () => {
+        b.run(this.request);
+        this.inputErrors.delete(entry.field.path);
+        this.clearError(entry.field.path);
+        this.refresh();
+        this.onChange(this.request);
+      });
+      entry.buttonBox.append(button);
     }
   }
 
@@ -509,20 +536,27 @@ export class RequestForm {
     const pointer = err && typeof err.path === 'string' ? err.path : '';
     const message = err && err.message ? err.message : String(err);
     const path = this.fieldFor(pointer);
+    // The other mistakes of the same answer, each at its field.
+    const others = (err && Array.isArray(err.details) ? err.details : []).filter((d) => d.path !== pointer);
+    for (const d of others) {
+      const at = this.fieldFor(d.path);
+      if (at && at !== path) this.showFieldMessage(at, d.message);
+    }
+    const more = others.length ? ` The server found ${others.length} more mistake${others.length === 1 ? '' : 's'}: ${others.map((d) => `${d.message}${d.path ? ` (at ${d.path})` : ''}`).join('; ')}.` : '';
     if (path) {
       this.showFieldMessage(path, message);
       this.focusField(path);
-      this.showFormError(`The server rejected the request: ${message}${pointer ? ` (at ${pointer})` : ''}. See the highlighted field.`);
+      this.showFormError(`The server rejected the request: ${message}${pointer ? ` (at ${pointer})` : ''}. See the highlighted field${others.length ? 's' : ''}.${more}`);
     } else if (pointer) {
       // No form field for that pointer: show it at the JSON editor.
       const details = this.raw.closest('details');
       if (details) details.open = true;
       this.rawError.textContent = `${message} (at ${pointer})`;
-      this.showFormError(`The server rejected the request: ${message} (at ${pointer}).`);
+      this.showFormError(`The server rejected the request: ${message} (at ${pointer}).${more}`);
       this.rawError.scrollIntoView({ block: 'nearest' });
       this.raw.focus({ preventScroll: true });
     } else {
-      this.showFormError(message);
+      this.showFormError(`${message}${more}`);
     }
   }
 }

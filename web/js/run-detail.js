@@ -9,7 +9,7 @@ import { swatch } from './colors.js';
 import { fmt } from './geometry.js';
 import { purge } from './plots.js';
 import {
-  Eta, METRICS, TERMINAL, allPages, formatDate, oneTrial, progressOf, runAgents, runName, runReps, runScenario, shortId, summaryEntries,
+  Eta, TERMINAL, allPages, isFraction, summaryMetrics, formatDate, oneTrial, progressOf, runAgents, runName, runReps, runScenario, shortId, summaryEntries,
 } from './run-data.js';
 import { downloadText, runJson, summaryCsv, trajectoriesCsv } from './run-export.js';
 import { drawFigure3, drawPlayback, drawTimePlot, scenarioMarkers, seriesFromSummary, seriesFromTrials } from './run-figures.js';
@@ -32,6 +32,7 @@ export class RunDetail {
     this.showReps.addEventListener('change', () => { this.repSelect.disabled = !this.showReps.checked; this.renderFigures(); });
     this.repSelect.addEventListener('change', () => this.renderFigures());
     $('run-delete').addEventListener('click', () => this.confirmDelete());
+    $('run-cancel').addEventListener('click', () => this.cancel());
     $('run-download-json').addEventListener('click', () => this.download('json'));
     $('run-download-csv').addEventListener('click', () => this.download('csv'));
     $('run-download-summary-csv').addEventListener('click', () => this.download('summary'));
@@ -80,6 +81,7 @@ export class RunDetail {
     state.eta.add(completed, total, run.status);
     const bar = $('run-detail-progress-bar');
     $('run-detail-progress').hidden = run.status === 'done';
+    $('run-cancel').hidden = TERMINAL.has(run.status);
     bar.max = Math.max(1, total);
     bar.value = Math.min(completed, bar.max);
     $('run-detail-progress-text').textContent = `${run.status}: ${completed} of ${total} repetitions${run.status === 'running' ? `, ${state.eta.text()}` : ''}`;
@@ -88,7 +90,8 @@ export class RunDetail {
       state.timer = setTimeout(() => this.refresh(state), POLL_MS);
       return;
     }
-    this.status.textContent = run.status === 'done' ? '' : `The run ended as ${run.status}.`;
+    this.status.textContent = run.status === 'done' ? ''
+      : (run.status === 'cancelled' ? `The run was cancelled after ${completed} of ${total} repetitions; the summary is of those.` : `The run ended as ${run.status}.`);
     this.renderSummary(run);
     this.fillPlaybackChoices(run);
     try {
@@ -110,7 +113,7 @@ export class RunDetail {
     const model = runScenario(run).model;
     const pos = this.caps.layout(model && model.dynamics).position;
     const labels = this.caps.stateLabels(model && model.dynamics);
-    return { pos, labels: [labels[pos[0]], labels[pos[1]]], all: labels };
+    return { pos, labels: [labels[pos[0]], labels[pos[1]]], positions: pos.map((i) => labels[i]), all: labels };
   }
 
   renderMeta(run) {
@@ -150,6 +153,7 @@ export class RunDetail {
 
   renderSummary(run) {
     const entries = summaryEntries(run.summary);
+    const METRICS = summaryMetrics(entries);
     const thead = document.querySelector('#run-summary-table thead');
     const tbody = document.querySelector('#run-summary-table tbody');
     thead.textContent = '';
@@ -178,7 +182,7 @@ export class RunDetail {
         if (typeof v === 'number') td.dataset.value = String(v);
         const seKey = key.replace(/_mean$/, '_se');
         const se = seKey !== key ? stats[seKey] : undefined;
-        td.textContent = key === 'lost_fraction' && typeof v === 'number'
+        td.textContent = isFraction(key) && typeof v === 'number'
           ? `${fmt(v * 100, 3)} %`
           : `${fmt(v)}${typeof se === 'number' ? ` ± ${fmt(se, 2)}` : ''}`;
         tr.append(td);
@@ -297,7 +301,7 @@ export class RunDetail {
       }
     }
     drawFigure3($('run-plot'), { series: state.series, reps, markers, labels, allReps: which === 'all' });
-    drawTimePlot($('run-time-plot'), state.series, labels);
+    drawTimePlot($('run-time-plot'), state.series, this.layoutOf(run).positions);
   }
 
   // ---- playback of one repetition ----
@@ -401,12 +405,34 @@ export class RunDetail {
     }
   }
 
+  // Stops a queued or running run and keeps what it finished (its summary
+  // is of those trials); the page then shows it as cancelled.
+  async cancel() {
+    const state = this.current;
+    if (!state) return;
+    const button = $('run-cancel');
+    button.disabled = true;
+    this.status.textContent = 'Cancelling…';
+    try {
+      await api('POST', `v1/runs/${encodeURIComponent(state.id)}/cancel`);
+      clearTimeout(state.timer);
+      this.trialCache.delete(state.id);
+      await this.refresh(state);
+    } catch (err) {
+      // 409: it had finished meanwhile; the page shows how.
+      if (err.status === 409) { clearTimeout(state.timer); await this.refresh(state); } else this.showError(`Could not cancel the run: ${describeError(err)}`);
+    } finally {
+      button.disabled = false;
+    }
+  }
+
   // ---- deletion ----
   confirmDelete() {
     const state = this.current;
     if (!state) return;
     const dialog = $('confirm-dialog');
     const name = state.run ? runName(state.run) : state.id;
+    $('confirm-title').textContent = 'Delete run?';
     $('confirm-text').textContent = `Delete the run "${name}" (${state.id}) with all its stored trajectories? A running run is cancelled. This cannot be undone.`;
     const onClose = async () => {
       dialog.removeEventListener('close', onClose);

@@ -11,7 +11,9 @@ import { apiDefault } from './objective.js';
 import { block, beliefGoalFields, boundsFields, placeInto, placementTargets } from './plan.js';
 import { ellipsePoints } from './geometry.js';
 import { goalPosition, stationsOf } from './model.js';
-import { axis, baseLayout, draw, pointTrace, stationTrace } from './plots.js';
+import { axis, baseLayout, draw, keepOutTraces, pointTrace, stationTrace } from './plots.js';
+import { keepOutFields, keepOutTargets, placeKeepOut } from './keepout.js';
+import { fmt } from './geometry.js';
 import { Placer } from './scenario.js';
 import { paperPlanRequest } from './presets.js';
 import { Eta, TERMINAL, formatDate, progressOf, runAgents, runName, runReps, shortId } from './run-data.js';
@@ -47,6 +49,40 @@ export function statusBadge(status) {
   return s;
 }
 
+// A list item's summary headline: per agent the final distance to the goal
+// and the closest approach to a station (mean ± standard error), and the
+// collision fraction of a run with keep-out disks.
+export function headlineNode(headline) {
+  const box = document.createElement('div');
+  box.className = 'headline';
+  if (!headline || typeof headline !== 'object') { box.textContent = '—'; return box; }
+  for (const [agent, h] of Object.entries(headline)) {
+    if (!h || typeof h !== 'object') continue;
+    const line = document.createElement('div');
+    line.dataset.agent = agent;
+    const pm = (m, se) => `${fmt(m, 3)}${typeof se === 'number' ? ` ± ${fmt(se, 2)}` : ''}`;
+    line.title = `${agent}: final distance to the goal ${pm(h.final_distance_mean, h.final_distance_se)}, closest approach to a station ${pm(h.min_station_distance_mean, h.min_station_distance_se)}${typeof h.collision_fraction === 'number' ? `, ${fmt(100 * h.collision_fraction, 3)} % of the repetitions entered a keep-out disk` : ''}`;
+    const final = document.createElement('span');
+    final.className = 'final';
+    final.dataset.value = String(h.final_distance_mean);
+    // The means here; their standard errors in the tooltip.
+    final.textContent = fmt(h.final_distance_mean, 3);
+    const rest = document.createElement('span');
+    rest.className = 'muted';
+    rest.textContent = ` | ${fmt(h.min_station_distance_mean, 3)}`;
+    line.append(swatch(agent), ` ${agent} `, final, rest);
+    if (typeof h.collision_fraction === 'number') {
+      const c = document.createElement('span');
+      c.className = 'collision';
+      c.dataset.value = String(h.collision_fraction);
+      c.textContent = ` | ${fmt(100 * h.collision_fraction, 3)} % in a disk`;
+      line.append(c);
+    }
+    box.append(line);
+  }
+  return box;
+}
+
 export class RunList {
   constructor({ caps, initial }) {
     this.caps = caps;
@@ -63,6 +99,8 @@ export class RunList {
     this.tracked = new Map();   // run id -> progress card state
     this.details = new Map();   // run id -> its record, once it ended
     this.etas = new Map();      // run id -> its time-left estimate
+    this.selected = new Map();  // run id -> name, chosen for comparison (kept across pages)
+    this.compareButton = document.getElementById('runs-compare');
 
     const fit = (r) => { if (r.scenario && r.scenario.model && r.scenario.model.dynamics) fitDimensions(r, caps, RUN_PATHS); };
     const custom = (r) => r.preset === undefined;
@@ -108,6 +146,8 @@ export class RunList {
       ...beliefGoalFields(caps, { model: '/scenario/model', mean: '/scenario/initial_belief/mean', cov: '/scenario/initial_belief/cov', goal: '/scenario/goal', beliefGroup: 'Initial belief' }).map(inCustom),
       ...boundsFields(caps, { model: '/scenario/model', bounds: '/scenario/control_bounds', group: 'Controls' }).map(inCustom),
       ...(warm ? [inCustom({ group: 'Controls', path: '/scenario/warm_start', label: 'Warm start of each step\'s plan', kind: 'select', optional: true, options: warm.enum, placeholder: `default ${warm.default}` })] : []),
+      // Keep-out disks apply to a preset's scenario too (they override nothing).
+      ...keepOutFields(caps, '/scenario/constraints', { group: 'Keep-out zones' }),
     ];
     this.form = new RequestForm({
       prefix: 'run',
@@ -124,9 +164,9 @@ export class RunList {
     this.placer = new Placer({
       plot: document.getElementById('run-scenario-plot'),
       select: document.getElementById('run-place'),
-      targets: () => (custom(this.form.request) ? placementTargets(caps, this.form.request, at) : []),
+      targets: () => (custom(this.form.request) ? [...placementTargets(caps, this.form.request, at), ...keepOutTargets(caps, this.form.request, '/scenario/constraints')] : []),
       place: (id, p, { final }) => {
-        const now = placeInto(caps, this.form.request, id, p, { ...at, starts: ['/scenario/initial_state', '/scenario/initial_belief/mean'], fit });
+        const now = placeKeepOut(this.form.request, '/scenario/constraints', id, p) || placeInto(caps, this.form.request, id, p, { ...at, starts: ['/scenario/initial_state', '/scenario/initial_belief/mean'], fit });
         this.form.refresh();
         if (final) this.form.onChange(this.form.request); else this.renderScenario();
         return now;
@@ -136,6 +176,16 @@ export class RunList {
     this.renderScenario();
     document.getElementById('run-form').addEventListener('submit', (ev) => { ev.preventDefault(); this.start(); });
     document.getElementById('runs-refresh').addEventListener('click', () => this.load());
+    // Filters of GET /v1/runs: a status (the API's RunStatus values) and an exact name.
+    this.filterStatus = document.getElementById('runs-filter-status');
+    this.filterName = document.getElementById('runs-filter-name');
+    const statuses = (caps.schemas.RunStatus && caps.schemas.RunStatus.enum) || [];
+    for (const st of statuses) { const o = document.createElement('option'); o.value = st; o.textContent = st; this.filterStatus.append(o); }
+    this.filterStatus.addEventListener('change', () => { this.offset = 0; this.load(); });
+    this.filterName.addEventListener('input', () => {
+      clearTimeout(this.filterTimer);
+      this.filterTimer = setTimeout(() => { this.offset = 0; this.load(); }, 300);
+    });
     this.prev.addEventListener('click', () => { this.offset = Math.max(0, this.offset - PAGE); this.load(); });
     this.next.addEventListener('click', () => { this.offset += PAGE; this.load(); });
   }
@@ -155,9 +205,10 @@ export class RunList {
     const traces = [];
     const stations = stationsOf(caps, sc.model);
     if (stations.length) traces.push(stationTrace(stations));
+    traces.push(...keepOutTraces(sc.constraints));
     const x0 = Array.isArray(sc.initial_state) ? [sc.initial_state[pos[0]], sc.initial_state[pos[1]]] : null;
     if (x0) traces.push(pointTrace('start', 'true start', x0, 'circle-open'));
-    const b = sc.initial_belief;
+    const b = sc.belief || sc.initial_belief;
     try {
       if (b && Array.isArray(b.mean) && Array.isArray(b.cov)) {
         const e = ellipsePoints([b.mean[pos[0]], b.mean[pos[1]]], block(b.cov, pos));
@@ -182,7 +233,10 @@ export class RunList {
     // auto-refresh still on its way) is dropped.
     const seq = (this.seq = (this.seq || 0) + 1);
     try {
-      const d = await api('GET', `v1/runs?limit=${PAGE}&offset=${this.offset}`);
+      const q = new URLSearchParams({ limit: String(PAGE), offset: String(this.offset) });
+      if (this.filterStatus.value) q.set('status', this.filterStatus.value);
+      if (this.filterName.value.trim()) q.set('name', this.filterName.value.trim());
+      const d = await api('GET', `v1/runs?${q}`);
       if (seq !== this.seq) return;
       const runs = d.runs || [];
       this.total = typeof d.total === 'number' ? d.total : null;
@@ -219,9 +273,22 @@ export class RunList {
   render(runs) {
     this.tableBody.textContent = '';
     this.empty.hidden = runs.length > 0 || this.offset > 0;
+    this.empty.textContent = this.filterStatus.value || this.filterName.value.trim() ? 'No stored run matches the filters.' : 'No runs stored yet.';
     for (const run of runs) {
       const tr = document.createElement('tr');
       tr.dataset.runId = String(run.id);
+      const pick = document.createElement('td');
+      const box = document.createElement('input');
+      box.type = 'checkbox';
+      box.className = 'compare-pick';
+      box.checked = this.selected.has(run.id);
+      box.setAttribute('aria-label', `Compare run ${runName(run)} (${shortId(run.id)})`);
+      box.addEventListener('change', () => {
+        if (box.checked) this.selected.set(run.id, runName(run)); else this.selected.delete(run.id);
+        this.updateCompare();
+      });
+      pick.append(box);
+      tr.append(pick);
       const name = document.createElement('th');
       name.scope = 'row';
       const link = document.createElement('a');
@@ -241,17 +308,24 @@ export class RunList {
         tr.append(c);
         return c;
       };
-      td(formatDate(run.created_at));
+      // Date over time, so that the table fits beside the form.
+      const [day, clock] = formatDate(run.created_at).split(' ');
+      const created = td(day, 'created');
+      if (clock) created.append(document.createElement('br'), clock);
       td(statusBadge(run.status));
-      td('', 'agents').append(...agentTags(runAgents(run)));
+      // The summary's headline per agent once there is one, else the agents' names.
+      const agentsCell = td('', 'agents');
+      if (run.headline && typeof run.headline === 'object' && Object.keys(run.headline).length) agentsCell.append(headlineNode(run.headline));
+      else agentsCell.append(...agentTags(runAgents(run)));
       td(String(runReps(run)), 'num reps');
       const { completed, total } = progressOf(run);
       const prog = document.createElement('progress');
       prog.max = Math.max(1, total);
       prog.value = Math.min(completed, Math.max(1, total));
       prog.setAttribute('aria-label', `Progress of ${runName(run)}`);
-      const cell = td(prog, 'progress-cell');
-      cell.append(` ${completed}/${total}`);
+      // A finished run needs no bar: its count says it.
+      const cell = td(run.status === 'done' ? '' : prog, 'progress-cell');
+      cell.append(`${run.status === 'done' ? '' : ' '}${completed}/${total}`);
       // Time left of a running run, from the progress of the list's refreshes.
       if (!this.etas.has(run.id)) this.etas.set(run.id, new Eta());
       const eta = this.etas.get(run.id);
@@ -270,12 +344,22 @@ export class RunList {
       td(open, 'actions');
       this.tableBody.append(tr);
     }
+    this.updateCompare();
     const page = Math.floor(this.offset / PAGE) + 1;
     const pages = this.total !== null ? Math.max(1, Math.ceil(this.total / PAGE)) : null;
     this.pageLabel.textContent = pages ? `page ${page} of ${pages} (${this.total} runs)` : `page ${page}`;
     this.prev.disabled = this.offset === 0;
     this.next.disabled = this.total !== null ? this.offset + PAGE >= this.total : runs.length < PAGE;
   }
+
+  updateCompare() {
+    const n = this.selected.size;
+    this.compareButton.disabled = n < 2;
+    this.compareButton.textContent = n ? `Compare selected (${n})` : 'Compare selected';
+    this.compareButton.title = n < 2 ? 'Tick two or more runs to compare them' : [...this.selected.values()].join(', ');
+  }
+
+  compareHash() { return `#runs/compare/${[...this.selected.keys()].map(encodeURIComponent).join(',')}`; }
 
   async start() {
     const request = this.form.value();
@@ -363,5 +447,6 @@ export class RunList {
   forget(id) {
     const entry = this.tracked.get(id);
     if (entry) { entry.stopped = true; clearTimeout(entry.timer); entry.card.remove(); this.tracked.delete(id); }
+    this.selected.delete(id);
   }
 }
