@@ -55,6 +55,7 @@ add_library(efeplan_planner
   src/landscape.cpp
   src/moments.cpp
   src/presets.cpp
+  src/agent.cpp
 )
 add_library(efeplan::planner ALIAS efeplan_planner)
 set_target_properties(efeplan_planner PROPERTIES OUTPUT_NAME efeplan_planner)

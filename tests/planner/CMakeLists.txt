@@ -18,6 +18,7 @@ set(EFEPLAN_PLANNER_TESTS
   plugins
   moments
   keep_out
+  agent
 )
 foreach(name IN LISTS EFEPLAN_PLANNER_TESTS)
   set(target efeplan-test-planner-${name})

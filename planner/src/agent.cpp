@@ -1,0 +1,152 @@
+#include "efeplan/agent.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <string>
+
+namespace efeplan {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+}  // namespace
+
+const char* warm_strategy_name(WarmStrategy s) {
+  switch (s) {
+    case WarmStrategy::kWarm: return "warm_start";
+    case WarmStrategy::kWarmAuto: return "warm_start+auto";
+    case WarmStrategy::kCold: return "cold";
+  }
+  return "cold";
+}
+
+Status AgentConfig::validate() const {
+  Status st = model.validate();
+  if (!st.ok()) return st;
+  st = objective.validate(model);
+  if (!st.ok()) return st;
+  const int dy = model.obs_dim();
+  if (goal.mean.size() != dy || goal.cov.rows() != dy || goal.cov.cols() != dy) {
+    return Status::Error(Code::kInvalidArgument, "goal does not match the sensor");
+  }
+  if (plan.horizon < 1) return Status::Error(Code::kInvalidArgument, "horizon must be >= 1");
+  st = plan.bounds.validate(model.control_dim());
+  if (!st.ok()) return st;
+  return plan.solver.validate();
+}
+
+Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
+                 const Objective& objective, const PlanOptions& options,
+                 const Eigen::MatrixXd& previous, std::optional<double> budget_ms,
+                 PlanResult& out, WarmStrategy& strategy) {
+  const auto t0 = Clock::now();
+  PlanOptions o = options;
+  if (budget_ms) o.solver.time_limit_ms = *budget_ms;
+  if (previous.size() == 0 || previous.rows() != options.horizon ||
+      previous.cols() != model.control_dim()) {
+    strategy = WarmStrategy::kCold;
+    return plan(model, belief, goal, objective, o, out);
+  }
+  const double budget = o.solver.time_limit_ms;  // 0: none
+  o.initial_controls = shift_plan(previous);
+  o.solver.strategy = Strategy::kSingle;
+  strategy = WarmStrategy::kWarm;
+  Status st = plan(model, belief, goal, objective, o, out);
+  if (st.code == Code::kCancelled) return st;
+  const bool warm_ok = st.ok();
+  // The local solve ended on its own terms (the first-order conditions, or
+  // its tolerances with no further progress): that is the warm plan.
+  const auto settled = [](SolverStatus s) {
+    return s == SolverStatus::kConverged || s == SolverStatus::kStalled ||
+           s == SolverStatus::kRoundoffLimited || s == SolverStatus::kInfeasible;
+  };
+  if (warm_ok && settled(out.solver_status)) return st;
+  // The warm solve stopped short (or failed): the default strategy from its
+  // point with what is left of the budget.
+  const double left = budget > 0 ? budget - ms_since(t0) : 0.0;
+  if (budget > 0 && left <= 0.05) return st;
+  PlanOptions a = options;
+  a.solver.strategy = Strategy::kAuto;
+  a.solver.time_limit_ms = budget > 0 ? left : 0.0;
+  a.initial_controls = warm_ok ? out.controls : *o.initial_controls;
+  PlanResult more;
+  const Status st2 = plan(model, belief, goal, objective, a, more);
+  if (!st2.ok()) {
+    if (warm_ok) return st;  // keep the warm plan
+    return st2;
+  }
+  if (!warm_ok || more.efe.total <= out.efe.total || (more.converged() && !out.converged())) {
+    const int evaluations = out.evaluations;
+    const int solves = out.local_solves;
+    out = std::move(more);
+    if (warm_ok) {
+      out.evaluations += evaluations;
+      out.local_solves += solves;
+      out.starts += 1;
+    }
+  }
+  out.time_ms = ms_since(t0);
+  strategy = WarmStrategy::kWarmAuto;
+  return Status::Ok();
+}
+
+Status agent_start(const AgentConfig& config, const Gaussian& belief, AgentState& state,
+                   PlanResult& plan_out) {
+  Status st = config.validate();
+  if (!st.ok()) return st;
+  WarmStrategy strategy = WarmStrategy::kCold;
+  st = plan_warm(config.model, belief, config.goal, config.objective, config.plan,
+                 Eigen::MatrixXd(), std::nullopt, plan_out, strategy);
+  if (!st.ok()) return st;
+  state.index = 0;
+  state.belief = belief;
+  state.plan = plan_out.controls;
+  state.control = plan_out.controls.row(0).transpose();
+  return Status::Ok();
+}
+
+Status agent_step(const AgentConfig& config, const AgentState& state, const AgentStepInput& in,
+                  AgentStepResult& out, AgentState& next) {
+  const auto t0 = Clock::now();
+  const int du = config.model.control_dim();
+  out.applied = in.control ? *in.control : state.control;
+  if (out.applied.size() != du) {
+    return Status::Error(Code::kInvalidArgument,
+                         "control must have " + std::to_string(du) + " components", "control");
+  }
+  Status st = predict(config.model.dynamics, state.belief, out.applied, out.predicted);
+  if (!st.ok()) {
+    st.field = "control";
+    return st;
+  }
+  Gaussian posterior = out.predicted;
+  out.corrected = in.observation.has_value();
+  if (out.corrected) {
+    st = correct(config.model, out.predicted, *in.observation, config.filter, config.filter_ut,
+                 out.correction);
+    if (!st.ok()) {
+      st.field = "observation";
+      return st;
+    }
+    posterior = out.correction.posterior;
+  }
+  out.filter_ms = ms_since(t0);
+  const auto t1 = Clock::now();
+  st = plan_warm(config.model, posterior, config.goal, config.objective, config.plan, state.plan,
+                 in.budget_ms, out.plan, out.strategy);
+  if (!st.ok()) return st;
+  out.plan_ms = ms_since(t1);
+  next.index = state.index + 1;
+  next.belief = posterior;
+  next.plan = out.plan.controls;
+  next.control = out.plan.controls.row(0).transpose();
+  out.total_ms = ms_since(t0);
+  return Status::Ok();
+}
+
+}  // namespace efeplan

@@ -1,0 +1,188 @@
+// The agent's step (planner/include/efeplan/agent.hpp): its belief against a
+// textbook Kalman filter on a linear model with a position sensor (ET2 is
+// exact there), predict-only steps against the Kalman prediction, and the
+// warm-started plan against a cold one on the paper's set-up.
+#include "test_support.hpp"
+
+#include "efeplan/agent.hpp"
+#include "efeplan/presets.hpp"
+#include "efeplan/rng.hpp"
+
+namespace {
+
+using efeplan_test::Mat;
+using efeplan_test::Vec;
+
+efeplan::AgentConfig linear_agent() {
+  efeplan::AgentConfig c;
+  c.model.dynamics = efeplan::double_integrator_2d(0.5, 0.1, 0.2);
+  c.model.sensor = efeplan::Sensor::position();
+  c.model.R = efeplan::ObsMat::Identity(2, 2) * 0.04;
+  c.model.R(0, 1) = c.model.R(1, 0) = 0.01;
+  c.goal.mean = efeplan::ObsVec::Zero(2);
+  c.goal.mean(1) = 1.0;
+  c.goal.cov = efeplan::ObsMat::Identity(2, 2) * 0.5;
+  c.objective = *efeplan::agent_objective("EFE2", 4);
+  c.plan.horizon = 5;
+  c.plan.solver.time_limit_ms = 0;  // deterministic: the evaluation budget bounds the work
+  c.filter = efeplan::Approximation::kET2;
+  return c;
+}
+
+Mat dense(const efeplan::StateMat& m) { return Mat(m); }
+
+TEST(Agent, BeliefEqualsAnExactKalmanFilterWithDroppedMeasurements) {
+  const efeplan::AgentConfig c = linear_agent();
+  efeplan::Gaussian b0;
+  b0.mean = efeplan::StateVec::Zero(4);
+  b0.mean(1) = -1.0;
+  b0.cov = efeplan::StateMat::Identity(4, 4) * 0.5;
+  efeplan::AgentState state;
+  efeplan::PlanResult first;
+  ASSERT_TRUE(efeplan::agent_start(c, b0, state, first).ok());
+  EXPECT_EQ(state.index, 0);
+  ASSERT_EQ(state.plan.rows(), 5);
+
+  const Mat A = dense(c.model.dynamics.A), Q = dense(c.model.dynamics.Q);
+  const Mat B = Mat(c.model.dynamics.B);
+  Mat H = Mat::Zero(2, 4);
+  H(0, 0) = H(1, 1) = 1.0;
+  const Mat R = Mat(c.model.R);
+  Vec m = Vec(b0.mean);
+  Mat S = dense(b0.cov);
+  efeplan_test::TestRng rng(7);
+  for (int k = 1; k <= 12; ++k) {
+    efeplan::AgentStepInput in;
+    Vec u;
+    if (k % 3 == 0) {
+      u = Vec(state.control);  // the default: the agent's own last control
+    } else {
+      u = rng.uniform_vec(2, -1.5, 1.5);  // an override, outside the bounds too
+      in.control = efeplan::ControlVec(u);
+    }
+    const bool dropped = k % 4 == 2;
+    Vec y = rng.normal_vec(2) * 0.3;
+    y(1) += -1.0 + 0.1 * k;
+    if (!dropped) in.observation = efeplan::ObsVec(y);
+    efeplan::AgentStepResult out;
+    efeplan::AgentState next;
+    ASSERT_TRUE(efeplan::agent_step(c, state, in, out, next).ok()) << "step " << k;
+    if (dropped) {
+      m = A * m + B * u;
+      S = A * S * A.transpose() + Q;
+      EXPECT_FALSE(out.corrected);
+    } else {
+      const auto ref = efeplan_test::ref_kalman(A, B, Q, H, R, m, S, u, y);
+      m = ref.m;
+      S = ref.S;
+      EXPECT_TRUE(out.corrected);
+      EXPECT_NEAR(out.correction.neg_log_evidence, ref.neg_log_evidence, 1e-10);
+    }
+    EXPECT_EQ(next.index, k);
+    for (int i = 0; i < 4; ++i) {
+      EXPECT_NEAR(next.belief.mean(i), m(i), 1e-10) << "step " << k;
+      for (int j = 0; j < 4; ++j) EXPECT_NEAR(next.belief.cov(i, j), S(i, j), 1e-10);
+    }
+    // The next control is the new plan's first row, inside the bounds.
+    EXPECT_EQ(next.control, efeplan::ControlVec(next.plan.row(0).transpose()));
+    EXPECT_LE(next.control.cwiseAbs().maxCoeff(), 1.0 + 1e-12);
+    state = next;
+  }
+}
+
+TEST(Agent, PredictOnlyStepIsTheKalmanPrediction) {
+  const efeplan::AgentConfig c = linear_agent();
+  efeplan::AgentState state;
+  state.index = 4;
+  state.belief.mean = efeplan::StateVec::Zero(4);
+  state.belief.mean << 0.3, -0.2, 0.1, 0.4;
+  state.belief.cov = efeplan::StateMat::Identity(4, 4) * 0.2;
+  state.belief.cov(0, 2) = state.belief.cov(2, 0) = 0.05;
+  state.control = efeplan::ControlVec::Zero(2);
+  state.control << 0.5, -0.25;
+  efeplan::AgentStepInput in;  // no control, no observation
+  efeplan::AgentStepResult out;
+  efeplan::AgentState next;
+  ASSERT_TRUE(efeplan::agent_step(c, state, in, out, next).ok());
+  const Mat A = dense(c.model.dynamics.A);
+  const Vec m = A * Vec(state.belief.mean) + Mat(c.model.dynamics.B) * Vec(state.control);
+  const Mat S = A * dense(state.belief.cov) * A.transpose() + dense(c.model.dynamics.Q);
+  EXPECT_EQ(next.index, 5);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR(next.belief.mean(i), m(i), 1e-14);
+    for (int j = 0; j < 4; ++j) EXPECT_NEAR(next.belief.cov(i, j), S(i, j), 1e-14);
+  }
+  // No previous plan: the first plan is cold.
+  EXPECT_EQ(out.strategy, efeplan::WarmStrategy::kCold);
+}
+
+TEST(Agent, WrongDimensionsAndNonFiniteInputsFailWithTheirField) {
+  const efeplan::AgentConfig c = linear_agent();
+  efeplan::AgentState state;
+  state.belief.mean = efeplan::StateVec::Zero(4);
+  state.belief.cov = efeplan::StateMat::Identity(4, 4);
+  state.control = efeplan::ControlVec::Zero(2);
+  efeplan::AgentStepResult out;
+  efeplan::AgentState next;
+  efeplan::AgentStepInput in;
+  in.control = efeplan::ControlVec::Zero(3);
+  efeplan::Status st = efeplan::agent_step(c, state, in, out, next);
+  EXPECT_FALSE(st.ok());
+  EXPECT_EQ(st.field, "control");
+  in.control.reset();
+  in.observation = efeplan::ObsVec::Constant(2, std::numeric_limits<double>::quiet_NaN());
+  st = efeplan::agent_step(c, state, in, out, next);
+  EXPECT_FALSE(st.ok());
+  EXPECT_EQ(st.field, "observation");
+}
+
+// The paper's set-up (kouw2024: EFE2, T = 5, range-bearing station, the
+// solver from zeros each step as published): along a closed loop, the warm
+// plan of every step is no worse than the cold plan (the same single local
+// solve from zeros) on the same belief, to the solvers' tolerance (both stop
+// on ftol_rel 1e-8 short of the first-order test at some steps), and it
+// needs fewer evaluations in total.
+TEST(Agent, WarmPlanIsNoWorseThanColdOnThePaperSetUp) {
+  const efeplan::Scenario sc = efeplan::presets::kouw2024();
+  efeplan::AgentConfig c;
+  c.model = sc.model;
+  c.goal = sc.goal;
+  c.objective = efeplan::presets::kouw2024_agent("EFE2").objective;
+  c.plan = sc.plan;
+  c.filter = efeplan::Approximation::kET2;
+  efeplan::AgentState state;
+  efeplan::PlanResult first;
+  ASSERT_TRUE(efeplan::agent_start(c, sc.initial_belief, state, first).ok());
+  efeplan::Rng rng(11);
+  efeplan::StateVec x = sc.initial_state;
+  const Eigen::LLT<efeplan::StateMat> lq(sc.model.dynamics.Q);
+  long warm_evals = 0, cold_evals = 0;
+  int strictly_better = 0;
+  for (int k = 1; k <= sc.steps; ++k) {
+    efeplan::StateVec e(4);
+    for (int i = 0; i < 4; ++i) e(i) = rng.normal();
+    x = sc.model.dynamics.A * x + sc.model.dynamics.B * state.control + efeplan::StateVec(lq.matrixL() * e);
+    efeplan::ObsVec y;
+    ASSERT_TRUE(sc.model.sensor.value(x, y).ok());
+    for (int i = 0; i < 2; ++i) y(i) += 1e-3 * rng.normal();
+    efeplan::AgentStepInput in;
+    in.observation = y;
+    efeplan::AgentStepResult out;
+    efeplan::AgentState next;
+    ASSERT_TRUE(efeplan::agent_step(c, state, in, out, next).ok()) << "step " << k;
+    EXPECT_EQ(out.strategy == efeplan::WarmStrategy::kCold, false);
+    efeplan::PlanResult cold;
+    ASSERT_TRUE(efeplan::plan(c.model, next.belief, c.goal, c.objective, c.plan, cold).ok());
+    const double tol = 1e-6 * std::max(1.0, std::abs(cold.efe.total));
+    EXPECT_LE(out.plan.efe.total, cold.efe.total + tol) << "step " << k;
+    if (out.plan.efe.total < cold.efe.total - tol) ++strictly_better;
+    warm_evals += out.plan.evaluations;
+    cold_evals += cold.evaluations;
+    state = next;
+  }
+  EXPECT_LT(warm_evals, cold_evals);
+  std::printf("warm evaluations %ld, cold %ld, warm strictly better at %d of %d steps\n",
+              warm_evals, cold_evals, strictly_better, sc.steps);
+}
+
+}  // namespace
