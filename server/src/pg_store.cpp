@@ -83,9 +83,31 @@ constexpr const char* kMigration2[] = {
     "  created_at BIGINT NOT NULL)",
 };
 
+constexpr const char* kMigration3[] = {
+    // Agents and their acknowledged steps (see store.cpp's migration 3).
+    "CREATE TABLE agents ("
+    "  seq BIGSERIAL PRIMARY KEY,"
+    "  id TEXT NOT NULL UNIQUE,"
+    "  name BYTEA NOT NULL,"
+    "  config TEXT NOT NULL,"
+    "  idx BIGINT NOT NULL CHECK (idx >= 0),"
+    "  state TEXT NOT NULL,"
+    "  created_at BIGINT NOT NULL,"
+    "  updated_at BIGINT NOT NULL)",
+    "CREATE TABLE agent_steps ("
+    "  agent_seq BIGINT NOT NULL REFERENCES agents (seq) ON DELETE CASCADE,"
+    "  idx BIGINT NOT NULL CHECK (idx >= 0),"
+    "  request_hash TEXT NOT NULL,"
+    "  response TEXT NOT NULL,"
+    "  record TEXT NOT NULL,"
+    "  created_at BIGINT NOT NULL,"
+    "  PRIMARY KEY (agent_seq, idx))",
+};
+
 constexpr Migration kMigrations[] = {
     {kMigration1, std::size(kMigration1)},
     {kMigration2, std::size(kMigration2)},
+    {kMigration3, std::size(kMigration3)},
 };
 static_assert(std::size(kMigrations) == kSchemaVersion);
 
@@ -654,6 +676,151 @@ int64_t PgStore::count_sweeps() const {
 bool PgStore::delete_sweep(const std::string& id) {
   return transact([&](PgConnection& c) {
     return run(c, "DELETE FROM sweeps WHERE id = $1", {text(id)}).affected() > 0;
+  });
+}
+
+// ---------------------------------------------------------------- agents
+
+bool PgStore::create_agent(const AgentRecord& agent, const AgentStepRecord& first,
+                           int64_t max_agents) {
+  const bool stored = transact([&](PgConnection& c) {
+    if (max_agents > 0) {
+      // Creations take turns (also on other servers), so the count holds.
+      run(c, "SELECT pg_advisory_xact_lock(7302514863)");
+      if (run(c, "SELECT COUNT(*) FROM agents").i64(0, 0) >= max_agents) return false;
+    }
+    PgResult r = run(c,
+                     "INSERT INTO agents (id, name, config, idx, state, created_at, updated_at) "
+                     "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ", " EFEPLAN_DBNOW
+                     ") RETURNING seq",
+                     {text(agent.id), bytes(agent.name), text(agent.config), num(agent.index),
+                      text(agent.state)});
+    run(c,
+        "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
+        "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ")",
+        {num(r.i64(0, 0)), num(first.index), text(first.request_hash), text(first.response),
+         text(first.record)});
+    return true;
+  });
+  if (stored) disk_full_ = false;
+  return stored;
+}
+
+AgentWrite PgStore::record_agent_step(const std::string& id, int64_t expected_index,
+                                      const std::string& state, const AgentStepRecord& step,
+                                      int64_t max_steps) {
+  return transact([&](PgConnection& c) {
+    PgResult r = run(c,
+                     "UPDATE agents SET idx = $1, state = $2, updated_at = " EFEPLAN_DBNOW
+                     " WHERE id = $3 AND idx = $4 RETURNING seq",
+                     {num(step.index), text(state), text(id), num(expected_index)});
+    if (r.rows() == 0) {
+      return run(c, "SELECT 1 FROM agents WHERE id = $1", {text(id)}).rows() > 0
+                 ? AgentWrite::kConflict
+                 : AgentWrite::kGone;
+    }
+    const int64_t seq = r.i64(0, 0);
+    run(c,
+        "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
+        "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ")",
+        {num(seq), num(step.index), text(step.request_hash), text(step.response),
+         text(step.record)});
+    if (max_steps > 0 && step.index >= max_steps) {
+      run(c, "DELETE FROM agent_steps WHERE agent_seq = $1 AND idx <= $2",
+          {num(seq), num(step.index - max_steps)});
+    }
+    return AgentWrite::kStored;
+  });
+}
+
+namespace {
+
+AgentRecord read_agent(const PgResult& r, int row, bool full) {
+  AgentRecord a;
+  a.id = r.str(row, 0);
+  a.name = r.bytea(row, 1);
+  if (full) {
+    a.config = r.str(row, 2);
+    a.state = r.str(row, 4);
+  }
+  a.index = r.i64(row, 3);
+  a.steps_stored = r.i64(row, 5);
+  a.created_ms = r.i64(row, 6);
+  a.updated_ms = r.i64(row, 7);
+  return a;
+}
+
+AgentStepRecord read_agent_step(const PgResult& r, int row) {
+  AgentStepRecord s;
+  s.index = r.i64(row, 0);
+  s.request_hash = r.str(row, 1);
+  s.response = r.str(row, 2);
+  s.record = r.str(row, 3);
+  s.created_ms = r.i64(row, 4);
+  return s;
+}
+
+}  // namespace
+
+std::optional<AgentRecord> PgStore::get_agent(const std::string& id) const {
+  return transact([&](PgConnection& c) -> std::optional<AgentRecord> {
+    PgResult r = run(c,
+                     "SELECT a.id, a.name, a.config, a.idx, a.state, (SELECT COUNT(*) FROM "
+                     "agent_steps s WHERE s.agent_seq = a.seq), a.created_at, a.updated_at "
+                     "FROM agents a WHERE a.id = $1",
+                     {text(id)});
+    if (r.rows() == 0) return std::nullopt;
+    return read_agent(r, 0, true);
+  });
+}
+
+std::vector<AgentRecord> PgStore::list_agents(int limit, int offset) const {
+  return transact([&](PgConnection& c) {
+    PgResult r = run(c,
+                     "SELECT a.id, a.name, '', a.idx, '', (SELECT COUNT(*) FROM agent_steps s "
+                     "WHERE s.agent_seq = a.seq), a.created_at, a.updated_at FROM agents a "
+                     "ORDER BY a.seq DESC LIMIT $1 OFFSET $2",
+                     {limit < 0 ? null_param() : num(limit), num(offset)});
+    std::vector<AgentRecord> out;
+    for (int i = 0; i < r.rows(); ++i) out.push_back(read_agent(r, i, false));
+    return out;
+  });
+}
+
+int64_t PgStore::count_agents() const {
+  return transact(
+      [](PgConnection& c) { return run(c, "SELECT COUNT(*) FROM agents").i64(0, 0); });
+}
+
+bool PgStore::delete_agent(const std::string& id) {
+  return transact([&](PgConnection& c) {
+    return run(c, "DELETE FROM agents WHERE id = $1", {text(id)}).affected() > 0;
+  });
+}
+
+std::optional<AgentStepRecord> PgStore::agent_step(const std::string& id, int64_t index) const {
+  return transact([&](PgConnection& c) -> std::optional<AgentStepRecord> {
+    PgResult r = run(c,
+                     "SELECT s.idx, s.request_hash, s.response, s.record, s.created_at FROM "
+                     "agent_steps s JOIN agents a ON a.seq = s.agent_seq WHERE a.id = $1 AND "
+                     "s.idx = $2",
+                     {text(id), num(index)});
+    if (r.rows() == 0) return std::nullopt;
+    return read_agent_step(r, 0);
+  });
+}
+
+std::vector<AgentStepRecord> PgStore::agent_steps(const std::string& id, int limit,
+                                                  int offset) const {
+  return transact([&](PgConnection& c) {
+    PgResult r = run(c,
+                     "SELECT s.idx, s.request_hash, s.response, s.record, s.created_at FROM "
+                     "agent_steps s JOIN agents a ON a.seq = s.agent_seq WHERE a.id = $1 "
+                     "ORDER BY s.idx LIMIT $2 OFFSET $3",
+                     {text(id), num(limit), num(offset)});
+    std::vector<AgentStepRecord> out;
+    for (int i = 0; i < r.rows(); ++i) out.push_back(read_agent_step(r, i));
+    return out;
   });
 }
 

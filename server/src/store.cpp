@@ -89,9 +89,35 @@ constexpr const char* kMigration2[] = {
     "  created_at INTEGER NOT NULL)",
 };
 
+constexpr const char* kMigration3[] = {
+    // Agents (api.md "Agents"): the normalised config, and the state every
+    // acknowledged step replaces (idx: the index of its last step).
+    "CREATE TABLE agents ("
+    "  seq INTEGER PRIMARY KEY AUTOINCREMENT,"
+    "  id TEXT NOT NULL UNIQUE,"
+    "  name TEXT NOT NULL,"
+    "  config TEXT NOT NULL,"
+    "  idx INTEGER NOT NULL CHECK (idx >= 0),"
+    "  state TEXT NOT NULL,"
+    "  created_at INTEGER NOT NULL,"
+    "  updated_at INTEGER NOT NULL)",
+    // Its acknowledged steps (0: the creation): the request's hash, the
+    // response text (a retry of the same request answers it again) and the
+    // history record; the oldest are pruned past --max-agent-steps.
+    "CREATE TABLE agent_steps ("
+    "  agent_seq INTEGER NOT NULL REFERENCES agents (seq) ON DELETE CASCADE,"
+    "  idx INTEGER NOT NULL CHECK (idx >= 0),"
+    "  request_hash TEXT NOT NULL,"
+    "  response TEXT NOT NULL,"
+    "  record TEXT NOT NULL,"
+    "  created_at INTEGER NOT NULL,"
+    "  PRIMARY KEY (agent_seq, idx))",
+};
+
 constexpr Migration kMigrations[] = {
     {kMigration1, std::size(kMigration1)},
     {kMigration2, std::size(kMigration2)},
+    {kMigration3, std::size(kMigration3)},
 };
 static_assert(std::size(kMigrations) == kSchemaVersion);
 
@@ -455,8 +481,8 @@ void SqliteStore::migrate() {
   }
   if (version != kSchemaVersion) {
     // PRAGMA takes no bound parameters; the value is this build's constant.
-    static_assert(kSchemaVersion == 2, "extend the user_version statement below");
-    writer_->exec("PRAGMA user_version = 2");
+    static_assert(kSchemaVersion == 3, "extend the user_version statement below");
+    writer_->exec("PRAGMA user_version = 3");
   }
   txn.commit();
 }
@@ -843,6 +869,176 @@ bool SqliteStore::delete_sweep(const std::string& id) {
     txn.commit();
     return removed;
   });
+}
+
+// ---------------------------------------------------------------- agents
+
+bool SqliteStore::create_agent(const AgentRecord& agent, const AgentStepRecord& first,
+                               int64_t max_agents) {
+  return write(Write::kGrowth, [&] {
+    Transaction txn(*writer_);
+    if (max_agents > 0) {
+      auto n = writer_->prepare("SELECT COUNT(*) FROM agents");
+      if (n.step() && n.i64(0) >= max_agents) return false;
+    }
+    const int64_t now = now_ms();
+    int64_t seq = 0;
+    {
+      auto s = writer_->prepare(
+          "INSERT INTO agents (id, name, config, idx, state, created_at, updated_at) "
+          "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?6) RETURNING seq");
+      s.bind(1, agent.id).bind(2, agent.name).bind(3, agent.config).bind(4, agent.index);
+      s.bind(5, agent.state).bind(6, now);
+      if (s.step()) seq = s.i64(0);
+      s.run();
+    }
+    writer_
+        ->prepare(
+            "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
+            "VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
+        .bind(1, seq)
+        .bind(2, first.index)
+        .bind(3, first.request_hash)
+        .bind(4, first.response)
+        .bind(5, first.record)
+        .bind(6, now)
+        .run();
+    txn.commit();
+    return true;
+  });
+}
+
+AgentWrite SqliteStore::record_agent_step(const std::string& id, int64_t expected_index,
+                                          const std::string& state, const AgentStepRecord& step,
+                                          int64_t max_steps) {
+  return write(Write::kGrowth, [&] {
+    Transaction txn(*writer_);
+    const int64_t now = now_ms();
+    int64_t seq = -1;
+    {
+      auto s = writer_->prepare(
+          "UPDATE agents SET idx = ?1, state = ?2, updated_at = ?3 WHERE id = ?4 AND idx = ?5 "
+          "RETURNING seq");
+      s.bind(1, step.index).bind(2, state).bind(3, now).bind(4, id).bind(5, expected_index);
+      if (s.step()) seq = s.i64(0);
+      s.run();
+    }
+    if (seq < 0) {
+      auto e = writer_->prepare("SELECT 1 FROM agents WHERE id = ?1");
+      e.bind(1, id);
+      return e.step() ? AgentWrite::kConflict : AgentWrite::kGone;
+    }
+    writer_
+        ->prepare(
+            "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
+            "VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
+        .bind(1, seq)
+        .bind(2, step.index)
+        .bind(3, step.request_hash)
+        .bind(4, step.response)
+        .bind(5, step.record)
+        .bind(6, now)
+        .run();
+    if (max_steps > 0 && step.index >= max_steps) {
+      writer_->prepare("DELETE FROM agent_steps WHERE agent_seq = ?1 AND idx <= ?2")
+          .bind(1, seq)
+          .bind(2, step.index - max_steps)
+          .run();
+    }
+    txn.commit();
+    return AgentWrite::kStored;
+  });
+}
+
+namespace {
+
+AgentRecord read_agent(const Stmt& s, bool full) {
+  AgentRecord a;
+  a.id = s.text(0);
+  a.name = s.text(1);
+  if (full) {
+    a.config = s.text(2);
+    a.state = s.text(4);
+  }
+  a.index = s.i64(3);
+  a.steps_stored = s.i64(5);
+  a.created_ms = s.i64(6);
+  a.updated_ms = s.i64(7);
+  return a;
+}
+
+AgentStepRecord read_agent_step(const Stmt& s) {
+  AgentStepRecord r;
+  r.index = s.i64(0);
+  r.request_hash = s.text(1);
+  r.response = s.text(2);
+  r.record = s.text(3);
+  r.created_ms = s.i64(4);
+  return r;
+}
+
+}  // namespace
+
+std::optional<AgentRecord> SqliteStore::get_agent(const std::string& id) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT a.id, a.name, a.config, a.idx, a.state, "
+      "(SELECT COUNT(*) FROM agent_steps s WHERE s.agent_seq = a.seq), a.created_at, "
+      "a.updated_at FROM agents a WHERE a.id = ?1");
+  s.bind(1, id);
+  if (!s.step()) return std::nullopt;
+  return read_agent(s, true);
+}
+
+std::vector<AgentRecord> SqliteStore::list_agents(int limit, int offset) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT a.id, a.name, '', a.idx, '', "
+      "(SELECT COUNT(*) FROM agent_steps s WHERE s.agent_seq = a.seq), a.created_at, "
+      "a.updated_at FROM agents a ORDER BY a.seq DESC LIMIT ?1 OFFSET ?2");
+  s.bind(1, limit).bind(2, offset);
+  std::vector<AgentRecord> out;
+  while (s.step()) out.push_back(read_agent(s, false));
+  return out;
+}
+
+int64_t SqliteStore::count_agents() const {
+  auto c = reader();
+  auto s = c->prepare("SELECT COUNT(*) FROM agents");
+  return s.step() ? s.i64(0) : 0;
+}
+
+bool SqliteStore::delete_agent(const std::string& id) {
+  return write(Write::kStatus, [&] {
+    Transaction txn(*writer_);
+    writer_->prepare("DELETE FROM agents WHERE id = ?1").bind(1, id).run();
+    const bool removed = writer_->changes() > 0;
+    txn.commit();
+    return removed;
+  });
+}
+
+std::optional<AgentStepRecord> SqliteStore::agent_step(const std::string& id,
+                                                       int64_t index) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT s.idx, s.request_hash, s.response, s.record, s.created_at FROM agent_steps s "
+      "JOIN agents a ON a.seq = s.agent_seq WHERE a.id = ?1 AND s.idx = ?2");
+  s.bind(1, id).bind(2, index);
+  if (!s.step()) return std::nullopt;
+  return read_agent_step(s);
+}
+
+std::vector<AgentStepRecord> SqliteStore::agent_steps(const std::string& id, int limit,
+                                                      int offset) const {
+  auto c = reader();
+  auto s = c->prepare(
+      "SELECT s.idx, s.request_hash, s.response, s.record, s.created_at FROM agent_steps s "
+      "JOIN agents a ON a.seq = s.agent_seq WHERE a.id = ?1 ORDER BY s.idx LIMIT ?2 OFFSET ?3");
+  s.bind(1, id).bind(2, limit).bind(3, offset);
+  std::vector<AgentStepRecord> out;
+  while (s.step()) out.push_back(read_agent_step(s));
+  return out;
 }
 
 bool SqliteStore::ping() const {

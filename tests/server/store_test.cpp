@@ -375,6 +375,99 @@ TEST_P(StoreTest, SweepsAreStoredListedAndDeleted) {
 
 namespace {
 
+// ---------------------------------------------------------------- agents
+
+efeplan::server::AgentRecord make_agent(const std::string& id) {
+  efeplan::server::AgentRecord a;
+  a.id = id;
+  a.name = "robot " + id;
+  a.config = R"({"horizon":5})";
+  a.index = 0;
+  a.state = R"({"index":0})";
+  return a;
+}
+
+efeplan::server::AgentStepRecord make_step(int64_t index, const std::string& tag = "") {
+  efeplan::server::AgentStepRecord s;
+  s.index = index;
+  s.request_hash = "h" + std::to_string(index) + tag;
+  s.response = R"({"index":)" + std::to_string(index) + "}" + tag;
+  s.record = R"({"step":)" + std::to_string(index) + "}";
+  return s;
+}
+
+TEST_P(StoreTest, AgentStepsAreConditionalOnTheIndexAndPruned) {
+  using efeplan::server::AgentWrite;
+  Store& store = *store_;
+  ASSERT_TRUE(store.create_agent(make_agent("a"), make_step(0), 0));
+  EXPECT_EQ(store.count_agents(), 1);
+  EXPECT_EQ(store.record_agent_step("a", 0, R"({"index":1})", make_step(1), 3),
+            AgentWrite::kStored);
+  // A writer that read index 0 too loses: nothing is written.
+  EXPECT_EQ(store.record_agent_step("a", 0, R"({"index":1,"x":1})", make_step(1, "b"), 3),
+            AgentWrite::kConflict);
+  EXPECT_EQ(store.record_agent_step("nobody", 0, "{}", make_step(1), 3), AgentWrite::kGone);
+  auto a = store.get_agent("a");
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->index, 1);
+  EXPECT_EQ(a->state, R"({"index":1})");
+  EXPECT_EQ(a->name, "robot a");
+  EXPECT_EQ(a->config, R"({"horizon":5})");
+  EXPECT_EQ(store.agent_step("a", 1)->response, R"({"index":1})");
+  // Past max_steps = 3 the oldest steps go.
+  for (int64_t k = 2; k <= 5; ++k) {
+    ASSERT_EQ(store.record_agent_step("a", k - 1, "{}", make_step(k), 3), AgentWrite::kStored);
+  }
+  const auto steps = store.agent_steps("a", 100, 0);
+  ASSERT_EQ(steps.size(), 3u);
+  EXPECT_EQ(steps[0].index, 3);
+  EXPECT_EQ(steps[2].index, 5);
+  EXPECT_EQ(store.get_agent("a")->steps_stored, 3);
+  EXPECT_FALSE(store.agent_step("a", 2));
+  EXPECT_EQ(store.agent_steps("a", 1, 1).at(0).index, 4);
+  EXPECT_TRUE(store.delete_agent("a"));
+  EXPECT_FALSE(store.delete_agent("a"));
+  EXPECT_FALSE(store.get_agent("a"));
+  EXPECT_TRUE(store.agent_steps("a", 100, 0).empty());
+}
+
+TEST_P(StoreTest, AgentLimitAndListing) {
+  Store& store = *store_;
+  ASSERT_TRUE(store.create_agent(make_agent("a"), make_step(0), 2));
+  ASSERT_TRUE(store.create_agent(make_agent("b"), make_step(0), 2));
+  EXPECT_FALSE(store.create_agent(make_agent("c"), make_step(0), 2));
+  EXPECT_EQ(store.count_agents(), 2);
+  const auto list = store.list_agents(10, 0);
+  ASSERT_EQ(list.size(), 2u);
+  EXPECT_EQ(list[0].id, "b");  // newest first
+  EXPECT_EQ(list[0].steps_stored, 1);
+  EXPECT_TRUE(list[0].config.empty());
+  EXPECT_EQ(store.list_agents(1, 1).at(0).id, "a");
+}
+
+TEST_P(StoreTest, RacingAgentWritersOneWinsPerIndex) {
+  using efeplan::server::AgentWrite;
+  Store& store = *store_;
+  ASSERT_TRUE(store.create_agent(make_agent("r"), make_step(0), 0));
+  constexpr int kThreads = 4, kSteps = 10;
+  std::atomic<int> wins{0}, conflicts{0};
+  for (int k = 1; k <= kSteps; ++k) {
+    std::vector<std::thread> threads;
+    for (int t = 0; t < kThreads; ++t) {
+      threads.emplace_back([&, t, k] {
+        const auto w = store.record_agent_step("r", k - 1, "{}", make_step(k, std::to_string(t)), 0);
+        if (w == AgentWrite::kStored) ++wins;
+        if (w == AgentWrite::kConflict) ++conflicts;
+      });
+    }
+    for (auto& th : threads) th.join();
+  }
+  EXPECT_EQ(wins.load(), kSteps);
+  EXPECT_EQ(conflicts.load(), kSteps * (kThreads - 1));
+  EXPECT_EQ(store.get_agent("r")->index, kSteps);
+  EXPECT_EQ(store.agent_steps("r", 100, 0).size(), static_cast<std::size_t>(kSteps + 1));
+}
+
 class PgClaims : public StoreTest {};
 
 }  // namespace

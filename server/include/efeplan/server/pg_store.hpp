@@ -96,6 +96,21 @@ class PgStore final : public Store, public TrialLeases {
   [[nodiscard]] int64_t count_sweeps() const override;
   bool delete_sweep(const std::string& id) override;
 
+  // --- agents ---
+  bool create_agent(const AgentRecord& agent, const AgentStepRecord& first,
+                    int64_t max_agents) override;
+  AgentWrite record_agent_step(const std::string& id, int64_t expected_index,
+                               const std::string& state, const AgentStepRecord& step,
+                               int64_t max_steps) override;
+  [[nodiscard]] std::optional<AgentRecord> get_agent(const std::string& id) const override;
+  [[nodiscard]] std::vector<AgentRecord> list_agents(int limit, int offset) const override;
+  [[nodiscard]] int64_t count_agents() const override;
+  bool delete_agent(const std::string& id) override;
+  [[nodiscard]] std::optional<AgentStepRecord> agent_step(const std::string& id,
+                                                          int64_t index) const override;
+  [[nodiscard]] std::vector<AgentStepRecord> agent_steps(const std::string& id, int limit,
+                                                         int offset) const override;
+
   [[nodiscard]] bool ping() const override;
   [[nodiscard]] bool disk_full() const override { return disk_full_.load(); }
   [[nodiscard]] int schema_version() const override;

@@ -50,8 +50,8 @@ class StoreError : public std::runtime_error {
 };
 
 // Both stores: 1 runs and trials (and, in PostgreSQL, the trials' claims),
-// 2 sweeps.
-inline constexpr int kSchemaVersion = 2;
+// 2 sweeps, 3 agents and their steps.
+inline constexpr int kSchemaVersion = 3;
 
 // Run states as stored and sent (api.md: queued, running, done, failed,
 // cancelled).
@@ -97,6 +97,38 @@ struct TrialRecord {
   bool ok = true;  // false: the trial stopped early (its message says why)
   std::string message;
   std::string data;  // JSON text of the trajectories
+};
+
+// --- agents (api.md "Agents: a robot in the loop") ---
+// An agent's row: its normalised config and its current state (index,
+// belief, last control and plan as JSON text), which every step replaces.
+struct AgentRecord {
+  std::string id;
+  std::string name;
+  std::string config;  // JSON text
+  int64_t index = 0;
+  std::string state;   // JSON text
+  int64_t steps_stored = 0;  // rows in its history (filled by get_agent and list_agents)
+  int64_t created_ms = 0;
+  int64_t updated_ms = 0;
+};
+
+// One acknowledged step (index 0: the creation): the hash of the request
+// that made it, the response text it was answered with (what a retry of the
+// same request answers again), and the history record.
+struct AgentStepRecord {
+  int64_t index = 0;
+  std::string request_hash;
+  std::string response;
+  std::string record;  // JSON text
+  int64_t created_ms = 0;
+};
+
+// What Store::record_agent_step did.
+enum class AgentWrite {
+  kStored,    // the step row and the new state, in one transaction
+  kConflict,  // the agent's index was not the expected one: nothing written
+  kGone,      // no such agent: nothing written
 };
 
 struct TrialFilter {
@@ -223,6 +255,32 @@ class Store {
   [[nodiscard]] virtual std::vector<SweepRecord> list_sweeps(int limit, int offset) const = 0;
   [[nodiscard]] virtual int64_t count_sweeps() const = 0;
   virtual bool delete_sweep(const std::string& id) = 0;
+
+  // --- agents ---
+  // One transaction: the agent row and its step 0, unless the store holds
+  // `max_agents` agents already (then false, nothing written; 0: no limit).
+  virtual bool create_agent(const AgentRecord& agent, const AgentStepRecord& first,
+                            int64_t max_agents) = 0;
+  // One transaction, conditional on the index (UPDATE ... WHERE id AND
+  // index = expected_index, so of two racing writers, also on two servers
+  // sharing a PostgreSQL database, one wins): the step row, the agent's new
+  // index (step.index) and state, and, past `max_steps` stored steps, the
+  // oldest ones removed (0: keep all).
+  virtual AgentWrite record_agent_step(const std::string& id, int64_t expected_index,
+                                       const std::string& state, const AgentStepRecord& step,
+                                       int64_t max_steps) = 0;
+  [[nodiscard]] virtual std::optional<AgentRecord> get_agent(const std::string& id) const = 0;
+  // Newest first; the records carry no config and no state.
+  [[nodiscard]] virtual std::vector<AgentRecord> list_agents(int limit, int offset) const = 0;
+  [[nodiscard]] virtual int64_t count_agents() const = 0;
+  // Removes the agent and its steps; false when there was none.
+  virtual bool delete_agent(const std::string& id) = 0;
+  // One stored step; nullopt when the agent or the step is not stored.
+  [[nodiscard]] virtual std::optional<AgentStepRecord> agent_step(const std::string& id,
+                                                                  int64_t index) const = 0;
+  // Its stored steps in index order from the `offset`-th stored one.
+  [[nodiscard]] virtual std::vector<AgentStepRecord> agent_steps(const std::string& id, int limit,
+                                                                 int offset) const = 0;
 
   // --- health ---
   // true when a reader can run a query.
