@@ -24,6 +24,7 @@ add_library(efeplan_api
   src/constraints.cpp
   src/endpoints.cpp
   src/runs.cpp
+  src/agents.cpp
   src/openapi.cpp
   src/sha256.cpp
   src/version.cpp

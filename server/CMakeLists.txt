@@ -37,6 +37,7 @@ if(TARGET efeplan::api)
     src/runs.cpp
     src/cluster.cpp
     src/sweeps.cpp
+    src/agents.cpp
     src/routes.cpp
   )
   add_library(efeplan::server ALIAS efeplan_server_lib)

@@ -25,6 +25,10 @@ const std::vector<ErrorCode>& error_codes() {
       {"not_found", 404, "no such route, run or file"},
       {"run_finished", 409, "the run has finished already (done, failed or cancelled): there is "
                             "nothing to cancel"},
+      {"index_conflict", 409, "an agent step whose index is not the agent's index + 1, or "
+                              "repeats the last index with another body; the message gives the "
+                              "current index"},
+      {"too_many_agents", 409, "the store holds --max-agents agents; delete one first"},
       {"method_not_allowed", 405, "the route exists without this method (Allow lists them)"},
       // The front door's limits on a request.
       {"request_timeout", 408, "the request's head or body did not arrive in time"},

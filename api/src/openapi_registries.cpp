@@ -128,6 +128,7 @@ void add_registries(json& doc) {
   add_blocks(s["FilterRequest"]["properties"], "");
   add_blocks(s["LandscapeObjective"]["oneOf"][1]["properties"], "");
   add_blocks(s["AgentSpec"]["oneOf"][1]["properties"], "filter_");
+  if (s.contains("AgentCreateRequest")) add_blocks(s["AgentCreateRequest"]["properties"], "filter_");
   if (s.contains("MomentsRequest")) add_blocks(s["MomentsRequest"]["properties"], "");
 
   // Agents.

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "efeplan/api/agents.hpp"
 #include "efeplan/api/api.hpp"
 #include "efeplan/simulation.hpp"
 
@@ -93,6 +94,51 @@ json samples(const efeplan::api::Limits& limits) {
       sample("get", "/v1/runs/{id}/trajectories", 200, trajectories_to_json("1", entries, kTrajectoryPageDefault, 0,
                                                      static_cast<long long>(entries.size()))));
   out.push_back(sample("get", "/v1/version", 200, version_info()));
+
+  // An agent of the paper's set-up: its creation, a full and a compact step,
+  // a predict-only step, its history and an index conflict.
+  const AgentSpec agent = parse_agent(parse_body(R"({"name": "sample",
+      "model": {"dynamics": {"preset": "double_integrator_2d", "dt": 0.5, "sigma": [0.1, 0.1]},
+                "sensor": {"type": "range_bearing", "station": [0, 0], "R": [[1e-6, 0], [0, 1e-6]]}},
+      "belief": {"mean": [0, -1, 0, 0], "cov": [[0.5,0,0,0],[0,0.5,0,0],[0,0,0.5,0],[0,0,0,0.5]]},
+      "goal": {"state": [0, 1, 0, 0], "cov": [[0.5, 0], [0, 0.5]]},
+      "objective": {"agent": "EFE2", "wrap_angles": false}, "horizon": 5,
+      "constraints": {"keep_out": [{"center": [0.5, 0], "radius": 0.2}]},
+      "solver": {"strategy": "single", "time_limit_ms": 0}})", limits), limits);
+  efeplan::AgentState state;
+  efeplan::PlanResult first;
+  if (!efeplan::agent_start(agent.core, agent.initial_belief, state, first).ok()) {
+    throw std::runtime_error("the sample agent has no first plan");
+  }
+  json created = agent_created_json(agent, state, first);
+  created["id"] = "1";
+  created["name"] = agent.name;
+  out.push_back(sample("post", "/v1/agents", 201, created));
+  json history = json::array();
+  history.push_back(agent_created_record(agent, state, first));
+  for (const char* body : {R"({"index": 1, "observation": [0.9, -1.45], "response": "full",
+                               "true_state": [0.1, -0.9, 0.2, 0.1]})",
+                           R"({"index": 2, "response": {"filter": true}})",
+                           R"({"index": 3, "observation": [0.8, -1.4], "control": [2, 0]})"}) {
+    const AgentStepRequest in = parse_agent_step(parse_body(body, limits), agent);
+    efeplan::AgentStepResult result;
+    efeplan::AgentState next;
+    if (!efeplan::agent_step(agent.core, state, in.input, result, next).ok()) {
+      throw std::runtime_error("the sample agent step failed");
+    }
+    out.push_back(sample("post", "/v1/agents/{id}/steps", 200,
+                         agent_step_json(agent, in, result, next)));
+    history.push_back(agent_step_record(agent, in, result, next));
+    state = next;
+  }
+  json page = {{"id", "1"}, {"index", state.index}, {"limit", 50}, {"offset", 0},
+               {"total", history.size()}, {"max_steps", 10000}, {"next_offset", nullptr}};
+  page["steps"] = history;
+  out.push_back(sample("get", "/v1/agents/{id}/steps", 200, page));
+  out.push_back(sample("post", "/v1/agents/{id}/steps", 409,
+                       ApiError(409, "index_conflict", "index 5 does not follow; the agent's "
+                                "index is 3, so the next step is index 4", "/index")
+                           .to_json()));
   return out;
 }
 

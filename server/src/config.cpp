@@ -156,6 +156,16 @@ const std::vector<Option>& options() {
        [](Config& c, const std::string&, long long v) {
          c.max_sweep_points = static_cast<int>(v);
        }},
+      {"max-agents", "EFEPLAN_MAX_AGENTS", Kind::kInt, 1, 10000000,
+       "agents the store may hold (all servers together on PostgreSQL); beyond, POST "
+       "/v1/agents answers 409 too_many_agents (default 1000)",
+       [](Config& c, const std::string&, long long v) { c.max_agents = static_cast<int>(v); }},
+      {"max-agent-steps", "EFEPLAN_MAX_AGENT_STEPS", Kind::kInt, 1, 100000000,
+       "steps of history kept per agent; past it the oldest are pruned as each new step is "
+       "stored, and the agent goes on (default 10000)",
+       [](Config& c, const std::string&, long long v) {
+         c.max_agent_steps = static_cast<int>(v);
+       }},
       {"max-queued-cost", "EFEPLAN_MAX_QUEUED_COST", Kind::kSize, 0, 1LL << 62,
        "summed cost (as --max-run-cost) of the runs queued or executing; a run past it is "
        "refused with 503 and Retry-After (one run alone always fits); 0: none "
@@ -330,6 +340,8 @@ std::string describe(const Config& c) {
       << "  max-run-cost    " << c.max_run_cost << "\n"
       << "  max-run-values  " << c.max_run_values << "\n"
       << "  max-sweep-points " << c.max_sweep_points << "\n"
+      << "  max-agents      " << c.max_agents << "\n"
+      << "  max-agent-steps " << c.max_agent_steps << "\n"
       << "  max-queued-cost " << c.max_queued_cost << "\n"
       << "  keep-alive-max  " << c.keep_alive_max << "\n"
       << "  shutdown-timeout-ms " << c.shutdown_timeout_ms << "\n"

@@ -171,6 +171,8 @@ Routes::Routes(const Config& config, Store& store, JobQueue& queue, RunService& 
       queue_(queue),
       runs_(runs),
       sweeps_(store, runs, SweepService::Options{limits_from(config), config.max_sweep_points}),
+      agents_(store, AgentService::Options{limits_from(config), config.max_agents,
+                                           config.max_agent_steps}),
       metrics_(metrics),
       static_assets_(config.web_root),
       openapi_text_(api::dump(api::openapi_document(limits_))),
@@ -472,6 +474,13 @@ const std::vector<Route>& route_table() {
       {"GET", "/v1/sweeps", false, Auth::kKey, &Routes::list_sweeps},
       {"GET", "/v1/sweeps/{id}", false, Auth::kKey, &Routes::get_sweep},
       {"DELETE", "/v1/sweeps/{id}", false, Auth::kKey, &Routes::delete_sweep},
+      // Agents: a robot in the loop (agents.hpp).
+      {"POST", "/v1/agents", true, Auth::kKey, &Routes::create_agent},
+      {"GET", "/v1/agents", false, Auth::kKey, &Routes::list_agents},
+      {"GET", "/v1/agents/{id}", false, Auth::kKey, &Routes::get_agent},
+      {"DELETE", "/v1/agents/{id}", false, Auth::kKey, &Routes::delete_agent},
+      {"POST", "/v1/agents/{id}/steps", true, Auth::kKey, &Routes::step_agent},
+      {"GET", "/v1/agents/{id}/steps", false, Auth::kKey, &Routes::agent_steps},
       // The dashboard's page; its other files go through the static route
       // registered after the table (the same handler).
       {"GET", "/", false, Auth::kOpen, &Routes::dashboard},
@@ -669,6 +678,52 @@ void Routes::trajectories(const Request& req, Response& res, const std::string&,
   filter.max_bytes = api::kTrajectoryPageBytes;
   res.status = 200;
   res.set_content(runs_.trajectories(params.at(0), filter), "application/json");
+}
+
+// ---------------------------------------------------------------- agents
+
+void Routes::create_agent(const Request&, Response& res, const std::string& body,
+                          const Params&) const {
+  std::string id;
+  const std::string text = agents_.create(api::parse_body(body, limits_), id);
+  res.status = 201;
+  res.set_header("Location", "/v1/agents/" + id);
+  res.set_content(text, "application/json");
+}
+
+void Routes::list_agents(const Request& req, Response& res, const std::string&,
+                         const Params&) const {
+  const int limit = int_param(req, "limit", 20, 1, 100);
+  const int offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
+  send_json(res, 200, agents_.list(limit, offset));
+}
+
+void Routes::get_agent(const Request&, Response& res, const std::string&,
+                       const Params& params) const {
+  send_json(res, 200, agents_.get(params.at(0)));
+}
+
+void Routes::delete_agent(const Request&, Response& res, const std::string&,
+                          const Params& params) const {
+  agents_.remove(params.at(0));
+  res.status = 204;
+}
+
+void Routes::step_agent(const Request&, Response& res, const std::string& body,
+                        const Params& params) const {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string text = agents_.step(params.at(0), api::parse_body(body, limits_));
+  res.status = 200;
+  res.set_header("Server-Timing", "app;dur=" + format_ms(ms_since(t0)));
+  res.set_content(std::move(text), "application/json");
+}
+
+void Routes::agent_steps(const Request& req, Response& res, const std::string&,
+                         const Params& params) const {
+  const int limit = int_param(req, "limit", 50, 1, 1000);
+  const int offset = int_param(req, "offset", 0, 0, std::numeric_limits<int>::max());
+  res.status = 200;
+  res.set_content(agents_.history(params.at(0), limit, offset), "application/json");
 }
 
 void Routes::version(const Request&, Response& res, const std::string&, const Params&) const {

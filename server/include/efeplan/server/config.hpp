@@ -42,6 +42,8 @@ struct Config {
   unsigned long long max_run_cost = 2'000'000'000ULL;
   unsigned long long max_run_values = 50'000'000ULL;
   int max_sweep_points = 256;   // runs one sweep may make
+  int max_agents = 1000;        // agents in the store
+  int max_agent_steps = 10000;  // history kept per agent (oldest pruned)
   unsigned long long max_queued_cost = 8'000'000'000ULL;
   int keep_alive_max = 100;        // requests per connection
   int shutdown_timeout_ms = 5000;  // bound for in-flight work on SIGINT/SIGTERM

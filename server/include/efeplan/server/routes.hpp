@@ -22,6 +22,9 @@
 #include "efeplan/server/static_assets.hpp"
 #include "efeplan/server/store.hpp"
 #include "efeplan/server/sweeps.hpp"
+// Last: store.hpp's run states (kQueued, kDone) would shadow the front
+// door's enumerators if it came before front_door.hpp.
+#include "efeplan/server/agents.hpp"
 
 namespace efeplan::server {
 
@@ -107,6 +110,19 @@ class Routes {
                     const Params&) const;
   void dashboard(const httplib::Request&, httplib::Response&, const std::string&,
                  const Params&) const;
+  // Agents (agents.hpp).
+  void create_agent(const httplib::Request&, httplib::Response&, const std::string&,
+                    const Params&) const;
+  void list_agents(const httplib::Request&, httplib::Response&, const std::string&,
+                   const Params&) const;
+  void get_agent(const httplib::Request&, httplib::Response&, const std::string&,
+                 const Params&) const;
+  void delete_agent(const httplib::Request&, httplib::Response&, const std::string&,
+                    const Params&) const;
+  void step_agent(const httplib::Request&, httplib::Response&, const std::string&,
+                  const Params&) const;
+  void agent_steps(const httplib::Request&, httplib::Response&, const std::string&,
+                   const Params&) const;
 
  private:
   void compute(const char* route, api::json (*fn)(const api::json&, const api::Limits&),
@@ -118,6 +134,7 @@ class Routes {
   JobQueue& queue_;
   RunService& runs_;
   mutable SweepService sweeps_;
+  mutable AgentService agents_;
   Metrics& metrics_;
   StaticAssets static_assets_;
   std::string openapi_text_;
