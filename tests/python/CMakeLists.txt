@@ -18,7 +18,7 @@ set(env
   "EFEPLAN_OPENAPI_DIR=${PROJECT_SOURCE_DIR}/tests/api/openapi"
   "PYTHONDONTWRITEBYTECODE=1")
 
-foreach(module client openapi_requests readme install)
+foreach(module client openapi_requests readme install agents)
   add_test(NAME python.${module}
     COMMAND ${EFEPLAN_PYTHON} -m unittest -v test_${module}
     WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})

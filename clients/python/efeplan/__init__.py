@@ -11,7 +11,7 @@ Standard library only; numpy is used when installed and asked for
 
 from .arrays import HAVE_NUMPY, to_arrays
 from .client import DEFAULT_URL, Client, Response, print_progress
-from .errors import (ApiError, BadRequest, EfeplanError, ErrorDetail, Forbidden, NotFound,
+from .errors import (ApiError, BadRequest, Conflict, EfeplanError, ErrorDetail, Forbidden, NotFound,
                      Overloaded, PayloadTooLarge, RunFailed, ServerError, TransportError,
                      Unauthorized, ValidationError, WaitTimeout)
 
@@ -20,6 +20,6 @@ __version__ = "0.1.0"
 __all__ = [
     "Client", "Response", "print_progress", "DEFAULT_URL", "to_arrays", "HAVE_NUMPY",
     "EfeplanError", "TransportError", "ErrorDetail", "ApiError", "BadRequest", "Unauthorized",
-    "Forbidden", "NotFound", "PayloadTooLarge", "ValidationError", "Overloaded", "ServerError",
+    "Forbidden", "NotFound", "Conflict", "PayloadTooLarge", "ValidationError", "Overloaded", "ServerError",
     "RunFailed", "WaitTimeout", "__version__",
 ]

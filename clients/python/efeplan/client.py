@@ -293,6 +293,66 @@ class Client:
         ``goal``, ``cov``, ``x``, ``y``, ``objectives``, ``components``)."""
         return self._post("/v1/landscape", request, fields)
 
+    # ------------------------------------------------------------ agents
+
+    def create_agent(self, request: Optional[Mapping[str, Any]] = None,
+                     **fields: Any) -> Dict[str, Any]:
+        """``POST /v1/agents``: an agent (``model``, ``belief``, ``goal``,
+        ``objective``, ``horizon``, ``control_bounds``, ``solver``,
+        ``constraints``, ``filter``, ``name``); returns ``{"id", "name",
+        "index": 0, "belief", "control", "plan"}``: apply ``control``
+        first. Conflict (``too_many_agents``) past the server's
+        --max-agents."""
+        return self._post("/v1/agents", request, fields, expect=(201,))
+
+    def step_agent(self, agent_id: str, observation: Any = None, *, control: Any = None,
+                   index: Optional[int] = None, true_state: Any = None,
+                   time_budget_ms: Optional[float] = None, response: Any = None) -> Dict[str, Any]:
+        """``POST /v1/agents/{id}/steps``: one control step. ``control`` is
+        what was applied (default: the agent's last answered control);
+        ``observation`` None is a predict-only step (a dropped measurement).
+        With ``index`` (the agent's index + 1) a retry after a lost answer
+        is safe (the stored answer comes back) and a racing client gets
+        Conflict (``index_conflict``). Returns ``{"index", "control",
+        "belief"}`` and, with ``response="full"`` (or ``{"plan": True,
+        ...}``), the plan, the filter's numbers and the timings."""
+        body: Dict[str, Any] = {}
+        if observation is not None:
+            body["observation"] = observation
+        for key, value in (("control", control), ("index", index), ("true_state", true_state),
+                           ("time_budget_ms", time_budget_ms), ("response", response)):
+            if value is not None:
+                body[key] = value
+        return self._call("POST", "/v1/agents/%s/steps" % agent_id, body=body)
+
+    def get_agent(self, agent_id: str) -> Dict[str, Any]:
+        """``GET /v1/agents/{id}``: config, ``index``, belief, last control
+        and plan. NotFound for an unknown (or deleted) id."""
+        return self._get("/v1/agents/" + agent_id)
+
+    def list_agents(self, *, limit: Optional[int] = None,
+                    offset: Optional[int] = None) -> Dict[str, Any]:
+        """``GET /v1/agents``: one page of agents, newest first (``{"agents",
+        "limit", "offset", "total", "max_agents"}``)."""
+        return self._get("/v1/agents", {"limit": limit, "offset": offset})
+
+    def agent_history(self, agent_id: str, *, limit: Optional[int] = None,
+                      offset: Optional[int] = None) -> Dict[str, Any]:
+        """``GET /v1/agents/{id}/steps``: one page of its stored steps,
+        oldest first (``{"id", "index", "steps", "limit", "offset",
+        "total", "max_steps", "next_offset"}``)."""
+        return self._get("/v1/agents/%s/steps" % agent_id, {"limit": limit, "offset": offset})
+
+    def iter_agent_history(self, agent_id: str, *,
+                           page_size: Optional[int] = None) -> Iterator[Dict[str, Any]]:
+        """Every stored step of an agent, oldest first, following
+        ``next_offset``."""
+        return self._pages("/v1/agents/%s/steps" % agent_id, {"limit": page_size}, "steps")
+
+    def delete_agent(self, agent_id: str) -> None:
+        """``DELETE /v1/agents/{id}``: removes the agent and its history."""
+        self._call("DELETE", "/v1/agents/" + agent_id, expect=(204,))
+
     # ------------------------------------------------------------ runs
 
     def create_run(self, request: Optional[Mapping[str, Any]] = None,

@@ -86,6 +86,12 @@ class NotFound(ApiError):
     """404: no such route or run."""
 
 
+class Conflict(ApiError):
+    """409: an agent step whose ``index`` is not the agent's index + 1
+    (``index_conflict``; the message gives the current index), too many
+    agents (``too_many_agents``), or a finished run (``run_finished``)."""
+
+
 class PayloadTooLarge(ApiError):
     """413: the body is over the server's --max-body."""
 
@@ -103,7 +109,7 @@ class ServerError(ApiError):
     """Any other 5xx (a bug, a full disk); ``request_id`` finds it in the log."""
 
 
-_BY_STATUS = {400: BadRequest, 401: Unauthorized, 403: Forbidden, 404: NotFound,
+_BY_STATUS = {400: BadRequest, 401: Unauthorized, 403: Forbidden, 404: NotFound, 409: Conflict,
               413: PayloadTooLarge, 422: ValidationError, 429: Overloaded, 503: Overloaded}
 
 
