@@ -121,14 +121,14 @@ json samples(const efeplan::api::Limits& limits) {
                            R"({"index": 2, "response": {"filter": true}})",
                            R"({"index": 3, "observation": [0.8, -1.4], "control": [2, 0]})"}) {
     const AgentStepRequest in = parse_agent_step(parse_body(body, limits), agent);
-    efeplan::AgentStepResult result;
+    efeplan::AgentStepResult stepped;
     efeplan::AgentState next;
-    if (!efeplan::agent_step(agent.core, state, in.input, result, next).ok()) {
+    if (!efeplan::agent_step(agent.core, state, in.input, stepped, next).ok()) {
       throw std::runtime_error("the sample agent step failed");
     }
     out.push_back(sample("post", "/v1/agents/{id}/steps", 200,
-                         agent_step_json(agent, in, result, next)));
-    history.push_back(agent_step_record(agent, in, result, next));
+                         agent_step_json(agent, in, stepped, next)));
+    history.push_back(agent_step_record(agent, in, stepped, next));
     state = next;
   }
   json page = {{"id", "1"}, {"index", state.index}, {"limit", 50}, {"offset", 0},

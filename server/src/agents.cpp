@@ -119,17 +119,31 @@ std::string AgentService::step(const std::string& id, const json& request) {
   if (e->gone) not_found(id);
   const api::AgentStepRequest in = api::parse_agent_step(request, e->spec);
   const std::string hash = request_hash(request);
-  // Twice at most: a lost conditional write means this copy was stale.
-  for (int attempt = 0; attempt < 2; ++attempt) {
-    if (in.index) {
+  // The copy in memory may be stale when another server shares the store:
+  // an index that does not fit it, or a lost conditional write, reads the
+  // agent again once before deciding.
+  const auto drop = [&] {
+    e->gone = true;
+    std::lock_guard cl(cache_mutex_);
+    cache_.erase(id);
+  };
+  bool fresh = false;
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    if (in.index && *in.index != e->state.index + 1) {
+      if (!fresh) {
+        fresh = true;
+        if (!load(id, *e)) {
+          drop();
+          not_found(id);
+        }
+        continue;
+      }
       if (*in.index == e->state.index) {
         if (hash == e->last_hash) return e->last_response;  // a retry: the stored answer
         index_conflict(e->state.index, "step " + std::to_string(*in.index) +
                                            " was taken by another request");
       }
-      if (*in.index != e->state.index + 1) {
-        index_conflict(e->state.index, "index " + std::to_string(*in.index) + " does not follow");
-      }
+      index_conflict(e->state.index, "index " + std::to_string(*in.index) + " does not follow");
     }
     AgentStepResult result;
     AgentState next;
@@ -152,14 +166,10 @@ std::string AgentService::step(const std::string& id, const json& request) {
       return text;
     }
     if (w == AgentWrite::kGone || !load(id, *e)) {
-      e->gone = true;
-      {
-        std::lock_guard cl(cache_mutex_);
-        cache_.erase(id);
-      }
+      drop();
       not_found(id);
     }
-    if (!in.index) break;  // without an index a racing writer is not ours to follow
+    fresh = true;  // and without an index, the step applies to the state just read
   }
   index_conflict(e->state.index, "another request stepped the agent meanwhile");
 }

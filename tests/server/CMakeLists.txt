@@ -62,4 +62,8 @@ if(TARGET efeplan-server)
   # cancelling on both stores.
   efeplan_server_process_tests(efeplan_server_cluster_tests cluster_test.cpp SERIAL)
   target_link_libraries(efeplan_server_cluster_tests PRIVATE PkgConfig::LIBPQ)
+  # Agents (a robot in the loop) against the real server: steps, conflicts,
+  # retries, races, limits, kill -9 and restart; two servers on PostgreSQL.
+  efeplan_server_process_tests(efeplan_server_agent_tests agents_test.cpp)
+  target_link_libraries(efeplan_server_agent_tests PRIVATE PkgConfig::LIBPQ)
 endif()

@@ -80,7 +80,8 @@ TEST(RouteTable, AdmissionCountsExactlyTheComputeRoutes) {
           << other << " " << path;
     }
   }
-  EXPECT_EQ(compute, 7);  // filter, efe, plan, landscape, moments, runs, sweeps
+  // filter, efe, plan, landscape, moments, runs, sweeps, agents, agent steps
+  EXPECT_EQ(compute, 9);
   for (const char* path : {"/v1/plan/", "/v1/plan/x", "/v1/runs/x", "/v1/runs/", "/v1/plans",
                            "/v1//plan", "/v1/planx", "/", ""}) {
     EXPECT_FALSE(efeplan::server::is_compute_request("POST", path)) << path;

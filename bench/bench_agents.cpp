@@ -1,0 +1,158 @@
+// Google Benchmark figures for one agent step in-process (api.md, "Agents"):
+// the paper's set-up (kouw2024: double integrator, range-bearing station,
+// EFE2, T = 5, controls in [-1, 1], LD_LBFGS), a robot moving under the
+// answered controls with noise drawn here, and per iteration one step:
+// predict + correct (ET2) and the warm-started plan; beside it the cold plan
+// of the same belief (one solve from zeros, as the paper) and the default
+// multi-start strategy, and the store's write of a step (SQLite, WAL,
+// synchronous = NORMAL) on its own.
+#include <benchmark/benchmark.h>
+
+#include <filesystem>
+#include <string>
+#include <unistd.h>
+
+#include "efeplan/agent.hpp"
+#include "efeplan/presets.hpp"
+#include "efeplan/rng.hpp"
+#include "efeplan/server/sqlite_store.hpp"
+
+namespace {
+
+using namespace efeplan;
+
+AgentConfig paper_agent() {
+  const Scenario sc = presets::kouw2024();
+  AgentConfig c;
+  c.model = sc.model;
+  c.goal = sc.goal;
+  c.objective = presets::kouw2024_agent("EFE2").objective;
+  c.plan = sc.plan;
+  c.plan.solver.time_limit_ms = 50;  // a step's budget
+  c.filter = Approximation::kET2;
+  return c;
+}
+
+// The robot: 30 steps from the paper's start, then again from the start.
+struct Robot {
+  explicit Robot(const AgentConfig& c) : config(c), rng(3) { reset(); }
+  void reset() {
+    const Scenario sc = presets::kouw2024();
+    x = sc.initial_state;
+    PlanResult first;
+    if (!agent_start(config, sc.initial_belief, state, first).ok()) std::abort();
+    k = 0;
+  }
+  // The true system moves under the last control and is measured.
+  ObsVec observe() {
+    StateVec e(4);
+    for (int i = 0; i < 4; ++i) e(i) = 0.1 * rng.normal();
+    x = config.model.dynamics.A * x + config.model.dynamics.B * state.control;
+    x.segment(2, 2) += e.segment(2, 2) * 0.5;
+    ObsVec y;
+    if (!config.model.sensor.value(x, y).ok()) std::abort();
+    for (int i = 0; i < 2; ++i) y(i) += 1e-3 * rng.normal();
+    return y;
+  }
+  AgentConfig config;
+  Rng rng;
+  StateVec x;
+  AgentState state;
+  int k = 0;
+};
+
+void BM_AgentStep(benchmark::State& st) {
+  Robot robot(paper_agent());
+  long evaluations = 0, warm_only = 0, steps = 0;
+  for (auto _ : st) {
+    st.PauseTiming();
+    if (robot.k == 30) robot.reset();
+    AgentStepInput in;
+    in.observation = robot.observe();
+    st.ResumeTiming();
+    AgentStepResult out;
+    AgentState next;
+    if (!agent_step(robot.config, robot.state, in, out, next).ok()) std::abort();
+    benchmark::DoNotOptimize(next.control.data());
+    st.PauseTiming();
+    evaluations += out.plan.evaluations;
+    warm_only += out.strategy == WarmStrategy::kWarm;
+    ++steps;
+    robot.state = next;
+    ++robot.k;
+    st.ResumeTiming();
+  }
+  st.counters["evaluations"] = static_cast<double>(evaluations) / static_cast<double>(steps);
+  st.counters["warm_only"] = static_cast<double>(warm_only) / static_cast<double>(steps);
+}
+BENCHMARK(BM_AgentStep)->Unit(benchmark::kMicrosecond)->Repetitions(3)->ReportAggregatesOnly(true);
+
+// The plan of the same beliefs without the warm start: kSingle from zeros
+// (the paper) and the default multi-start strategy (kAuto).
+void plan_cold(benchmark::State& st, Strategy strategy) {
+  Robot robot(paper_agent());
+  PlanOptions options = robot.config.plan;
+  options.solver.strategy = strategy;
+  for (auto _ : st) {
+    st.PauseTiming();
+    if (robot.k == 30) robot.reset();
+    AgentStepInput in;
+    in.observation = robot.observe();
+    AgentStepResult out;
+    AgentState next;
+    if (!agent_step(robot.config, robot.state, in, out, next).ok()) std::abort();
+    st.ResumeTiming();
+    PlanResult pr;
+    if (!plan(robot.config.model, next.belief, robot.config.goal, robot.config.objective, options,
+              pr)
+             .ok()) {
+      std::abort();
+    }
+    benchmark::DoNotOptimize(pr.controls.data());
+    st.PauseTiming();
+    robot.state = next;
+    ++robot.k;
+    st.ResumeTiming();
+  }
+}
+void BM_ColdPlanSingle(benchmark::State& st) { plan_cold(st, Strategy::kSingle); }
+void BM_ColdPlanAuto(benchmark::State& st) { plan_cold(st, Strategy::kAuto); }
+BENCHMARK(BM_ColdPlanSingle)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ColdPlanAuto)->Unit(benchmark::kMicrosecond);
+
+// The store's part of a step: one transaction with the step row (a ~3 KB
+// record and a ~400 B answer, the sizes of a paper step) and the agent's
+// state.
+void BM_StoreAgentStep(benchmark::State& st) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("efeplan-bench-agents-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  {
+    server::SqliteStore store(dir / "bench.db");
+    server::AgentRecord a;
+    a.id = "a";
+    a.name = "bench";
+    a.config = "{}";
+    a.state = std::string(600, 's');
+    server::AgentStepRecord s0;
+    s0.response = std::string(400, 'r');
+    s0.record = std::string(3000, 'x');
+    s0.request_hash = std::string(64, 'h');
+    if (!store.create_agent(a, s0, 0)) std::abort();
+    int64_t index = 0;
+    for (auto _ : st) {
+      server::AgentStepRecord s = s0;
+      s.index = index + 1;
+      if (store.record_agent_step("a", index, a.state, s, 10000) != server::AgentWrite::kStored) {
+        std::abort();
+      }
+      ++index;
+    }
+  }
+  std::filesystem::remove_all(dir);
+}
+BENCHMARK(BM_StoreAgentStep)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
