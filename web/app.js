@@ -1,16 +1,17 @@
-// efeplan dashboard: four views (Plan, Landscape, Accuracy, Runs) behind
-// keyboard-usable tabs, routed by the URL hash (#plan, #landscape,
-// #accuracy, #runs, #runs/<id>). Every form is built from the server's
+// efeplan dashboard: five views (Plan, Landscape, Accuracy, Runs, Agents)
+// behind keyboard-usable tabs, routed by the URL hash (#plan, #landscape,
+// #accuracy, #runs, #runs/<id>, #agents, #agents/<id>). Every form is built from the server's
 // GET /v1/capabilities; <body data-ready> is set once they all are.
 
 import { AccuracyView } from './js/accuracy.js';
+import { AgentsView } from './js/agents.js';
 import { api } from './js/api.js';
 import { LandscapeView } from './js/landscape.js';
 import { PlanView } from './js/plan.js';
 import { resizeWithin } from './js/plots.js';
 import { RunsView } from './js/runs.js';
 
-const TABS = ['plan', 'landscape', 'accuracy', 'runs'];
+const TABS = ['plan', 'landscape', 'accuracy', 'runs', 'agents'];
 
 function showGlobalError(message) {
   const el = document.getElementById('global-error');
@@ -29,6 +30,7 @@ function parseRoute() {
   const h = decodeURIComponent(window.location.hash.replace(/^#\/?/, ''));
   const [tab, id] = h.split('/');
   if (tab === 'runs' && id) return { tab: 'runs', runId: id };
+  if (tab === 'agents' && id) return { tab: 'agents', agentId: id };
   return { tab: TABS.includes(tab) ? tab : 'plan' };
 }
 
@@ -110,6 +112,7 @@ function main() {
     landscape: new LandscapeView(),
     accuracy: new AccuracyView(),
     runs,
+    agents: new AgentsView({ navigate }),
   };
   Promise.all(Object.values(views).map((v) => v.ready)).then(() => { document.body.dataset.ready = 'true'; });
   setupTabs();

@@ -140,11 +140,11 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assert.equal(await page.isVisible('#panel-landscape'), true);
     assert.equal(await page.isVisible('#panel-plan'), false);
     await page.keyboard.press('End');
-    await selected('tab-runs');
+    await selected('tab-agents');
     await page.keyboard.press('Home');
     await selected('tab-plan');
     await page.keyboard.press('ArrowLeft');
-    await selected('tab-runs');
+    await selected('tab-agents');
     await page.keyboard.press('ArrowRight');
     await selected('tab-plan');
     // Every visible input has a label.
@@ -465,6 +465,61 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     await page.waitForFunction(() => [...document.querySelectorAll('#runs-table tbody tr')].every((tr) => /done/.test(tr.innerText)));
     await shot('runs-paged.png');
     assertClean('paging');
+  });
+
+  test('an agent stepped by a robot is listed and drawn live, with a step slider', { timeout: 180_000 }, async () => {
+    phase = 'agents';
+    const created = await apiJson(base, 'POST', 'v1/agents', {
+      name: 'web robot',
+      model: { dynamics: { preset: 'double_integrator_2d', dt: 0.5, sigma: [0.1, 0.1] },
+        sensor: { type: 'range_bearing', station: [0, 0], R: [[1e-6, 0], [0, 1e-6]] } },
+      belief: { mean: [0, -1, 0, 0], cov: [[0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 0.5, 0], [0, 0, 0, 0.5]] },
+      goal: { state: [0, 1, 0, 0], cov: [[0.5, 0], [0, 0.5]] },
+      objective: { agent: 'EFE2', wrap_angles: false }, horizon: 5,
+      solver: { strategy: 'single', time_limit_ms: 0 },
+    });
+    assert.equal(created.status, 201, JSON.stringify(created.body));
+    const id = created.body.id;
+    // The robot: the paper's double integrator, its true state reported.
+    let x = [0, -1, 0, 0];
+    let u = created.body.control;
+    const answers = [];
+    const stepRobot = async (k) => {
+      for (let a = 0; a < 2; a++) { x[a] += 0.5 * x[a + 2] + 0.125 * u[a]; x[a + 2] += 0.5 * u[a]; }
+      const y = [Math.hypot(x[0], x[1]), Math.atan2(x[1], x[0])];
+      const r = await apiJson(base, 'POST', `v1/agents/${id}/steps`, { index: k, observation: k === 3 ? null : y, true_state: x });
+      assert.equal(r.status, 200, JSON.stringify(r.body));
+      u = r.body.control;
+      answers.push(r.body);
+    };
+    for (let k = 1; k <= 4; k++) await stepRobot(k);
+    await page.click('#tab-agents');
+    await page.waitForFunction(() => [...document.querySelectorAll('#agents-table tbody a')].some((a) => a.textContent === 'web robot'));
+    await page.click('#agents-table tbody a >> text=web robot');
+    await page.waitForFunction(() => document.getElementById('agent-picture').dataset.steps === '5');
+    // The believed path is the answers' beliefs; one ellipse per step.
+    const beliefs = await page.evaluate(() => {
+      const gd = document.getElementById('agent-path-plot');
+      return { belief: gd.data.find((t) => t.meta && t.meta.kind === 'belief'), ellipses: gd.data.filter((t) => t.meta && t.meta.kind === 'ellipse').length,
+        truth: gd.data.find((t) => t.meta && t.meta.kind === 'true'), plan: gd.data.find((t) => t.meta && t.meta.kind === 'plan') };
+    });
+    closeArrays(beliefs.belief.x.slice(1), answers.map((a) => a.belief.mean[0]), 'belief x1');
+    closeArrays(beliefs.belief.y.slice(1), answers.map((a) => a.belief.mean[1]), 'belief x2');
+    assert.equal(beliefs.ellipses, 5);
+    assert.equal(beliefs.truth.x.length, 4);
+    assert.equal(beliefs.plan.x.length, 6);  // the belief and the 5 planned steps
+    // It follows new steps while shown (polling).
+    for (let k = 5; k <= 7; k++) await stepRobot(k);
+    await page.waitForFunction(() => document.getElementById('agent-picture').dataset.steps === '8', null, { timeout: ACTION_MS });
+    assert.match(await page.innerText('#agent-step-label'), /step 7 of 7/);
+    const controls = await plotData('agent-controls-plot');
+    closeArrays(controls[0].y.slice(1), answers.map((a) => a.control[0]), 'controls u1');
+    // The slider goes back in time.
+    await page.$eval('#agent-step', (el) => { el.value = '3'; el.dispatchEvent(new Event('input')); });
+    await page.waitForFunction(() => /step 3 of 7/.test(document.getElementById('agent-step-label').textContent));
+    assert.match(await page.innerText('#agent-step-table'), /none \(predict only\)/);
+    await shot('dashboard-agent.png');
+    assertClean('agents');
   });
 
   test('a validation error is shown at the field its JSON pointer names', { timeout: 120_000 }, async () => {
