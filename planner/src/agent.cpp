@@ -1,8 +1,10 @@
 #include "efeplan/agent.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <string>
+#include <vector>
 
 namespace efeplan {
 
@@ -12,6 +14,51 @@ using Clock = std::chrono::steady_clock;
 
 double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// The plan `controls` as it stands (clamped into the box), with its EFE
+// breakdown and gradient: what a step answers when its time budget ran out
+// before the solver evaluated anything. status: time_limit.
+Status plan_as_is(const Model& model, const Gaussian& belief, const Goal& goal,
+                  const Objective& objective, const PlanOptions& options,
+                  const Eigen::MatrixXd& controls, PlanResult& out) {
+  const auto t0 = Clock::now();
+  EfeEvaluator ev(model, belief, goal, objective, options.horizon);
+  if (!ev.status().ok()) return ev.status();
+  const int du = ev.control_dim(), T = ev.horizon();
+  std::vector<double> u(static_cast<std::size_t>(T) * static_cast<std::size_t>(du));
+  std::vector<double> g(u.size()), lower(u.size()), upper(u.size());
+  for (int t = 0; t < T; ++t) {
+    for (int j = 0; j < du; ++j) {
+      const auto i = static_cast<std::size_t>(t) * static_cast<std::size_t>(du) + static_cast<std::size_t>(j);
+      lower[i] = options.bounds.lower(j);
+      upper[i] = options.bounds.upper(j);
+      u[i] = std::clamp(controls(t, j), lower[i], upper[i]);
+    }
+  }
+  double total = 0;
+  Status st = ev.evaluate(u.data(), g.data(), total);
+  if (!st.ok()) return st;
+  out = PlanResult{};
+  out.controls.resize(T, du);
+  out.gradient.resize(T, du);
+  for (int t = 0; t < T; ++t) {
+    for (int j = 0; j < du; ++j) {
+      const auto i = static_cast<std::size_t>(t) * static_cast<std::size_t>(du) + static_cast<std::size_t>(j);
+      out.controls(t, j) = u[i];
+      out.gradient(t, j) = g[i];
+    }
+  }
+  st = ev.breakdown(u.data(), out.efe);
+  if (!st.ok()) return st;
+  out.solver_status = SolverStatus::kTimeLimit;
+  out.solver_message = "the time budget ran out before the solver could improve the plan";
+  out.evaluations = 1;
+  out.algorithm = options.solver.algorithm;
+  out.projected_gradient_norm =
+      projected_gradient_norm(u.data(), g.data(), lower.data(), upper.data(), static_cast<int>(u.size()));
+  out.time_ms = ms_since(t0);
+  return Status::Ok();
 }
 
 }  // namespace
@@ -50,7 +97,15 @@ Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
   if (previous.size() == 0 || previous.rows() != options.horizon ||
       previous.cols() != model.control_dim()) {
     strategy = WarmStrategy::kCold;
-    return plan(model, belief, goal, objective, o, out);
+    const Status cold = plan(model, belief, goal, objective, o, out);
+    if (!cold.ok() && out.solver_status == SolverStatus::kTimeLimit) {
+      // Out of time before any evaluation: the start as it stands.
+      return plan_as_is(model, belief, goal, objective, o,
+                        o.initial_controls ? *o.initial_controls
+                                           : Eigen::MatrixXd::Zero(o.horizon, model.control_dim()),
+                        out);
+    }
+    return cold;
   }
   const double budget = o.solver.time_limit_ms;  // 0: none
   o.initial_controls = shift_plan(previous);
@@ -69,7 +124,12 @@ Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
   // The warm solve stopped short (or failed): the default strategy from its
   // point with what is left of the budget.
   const double left = budget > 0 ? budget - ms_since(t0) : 0.0;
-  if (budget > 0 && left <= 0.05) return st;
+  if (budget > 0 && left <= 0.05) {
+    if (warm_ok) return st;
+    // Out of time before the solver evaluated anything: the shifted plan
+    // as it stands is the best control found.
+    return plan_as_is(model, belief, goal, objective, o, *o.initial_controls, out);
+  }
   PlanOptions a = options;
   a.solver.strategy = Strategy::kAuto;
   a.solver.time_limit_ms = budget > 0 ? left : 0.0;
@@ -78,6 +138,9 @@ Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
   const Status st2 = plan(model, belief, goal, objective, a, more);
   if (!st2.ok()) {
     if (warm_ok) return st;  // keep the warm plan
+    if (more.solver_status == SolverStatus::kTimeLimit) {
+      return plan_as_is(model, belief, goal, objective, o, *o.initial_controls, out);
+    }
     return st2;
   }
   if (!warm_ok || more.efe.total <= out.efe.total || (more.converged() && !out.converged())) {

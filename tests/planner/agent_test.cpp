@@ -136,6 +136,39 @@ TEST(Agent, WrongDimensionsAndNonFiniteInputsFailWithTheirField) {
   EXPECT_EQ(st.field, "observation");
 }
 
+// A budget too short for any evaluation still answers a control: the
+// previous plan shifted by one step, as it stands, with its EFE, and the
+// status says time_limit.
+TEST(Agent, ATimeBudgetTooShortAnswersTheShiftedPlan) {
+  const efeplan::AgentConfig c = linear_agent();
+  efeplan::Gaussian b0;
+  b0.mean = efeplan::StateVec::Zero(4);
+  b0.mean(1) = -1.0;
+  b0.cov = efeplan::StateMat::Identity(4, 4) * 0.5;
+  efeplan::AgentState state;
+  efeplan::PlanResult first;
+  ASSERT_TRUE(efeplan::agent_start(c, b0, state, first).ok());
+  efeplan::AgentStepInput in;
+  in.observation = efeplan::ObsVec::Zero(2);
+  in.budget_ms = 1e-9;
+  efeplan::AgentStepResult out;
+  efeplan::AgentState next;
+  ASSERT_TRUE(efeplan::agent_step(c, state, in, out, next).ok());
+  EXPECT_EQ(out.plan.solver_status, efeplan::SolverStatus::kTimeLimit);
+  const Eigen::MatrixXd shifted = efeplan::shift_plan(state.plan);
+  EXPECT_EQ(Mat(next.plan), shifted);
+  EXPECT_EQ(next.control, efeplan::ControlVec(shifted.row(0).transpose()));
+  // Its EFE is that of the shifted plan from the new belief.
+  efeplan::EfeEvaluator ev(c.model, next.belief, c.goal, c.objective, c.plan.horizon);
+  std::vector<double> u;
+  for (int t = 0; t < shifted.rows(); ++t) {
+    for (int j = 0; j < shifted.cols(); ++j) u.push_back(shifted(t, j));
+  }
+  double total = 0;
+  ASSERT_TRUE(ev.evaluate(u.data(), nullptr, total).ok());
+  EXPECT_DOUBLE_EQ(out.plan.efe.total, total);
+}
+
 // The paper's set-up (kouw2024: EFE2, T = 5, range-bearing station, the
 // solver from zeros each step as published): along a closed loop, the warm
 // plan of every step is no worse than the cold plan (the same single local

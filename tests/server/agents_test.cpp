@@ -303,6 +303,13 @@ TEST_F(Agents, DeletedAgentIs404AndBadInputStoresNothing) {
   EXPECT_EQ(get(c, steps).j["total"], 1);
   // An applied control outside the bounds is allowed.
   EXPECT_EQ(post(c, steps, {{"control", {5.0, -5.0}}, {"observation", {0.9, -1.4}}}).status, 200);
+  // A time budget too short for the solver still answers a control (the
+  // shifted plan as it stands), and says so.
+  const Reply hurried = post(c, steps, {{"observation", {0.9, -1.4}}, {"time_budget_ms", 1e-6},
+                                        {"response", {{"plan", true}}}});
+  ASSERT_EQ(hurried.status, 200) << hurried.body;
+  EXPECT_EQ(hurried.j["plan"]["solver"]["status"], "time_limit");
+  EXPECT_EQ(hurried.j["control"], hurried.j["plan"]["controls"][0]);
   // A bad creation.
   json no_goal = paper_agent_request();
   no_goal.erase("goal");
