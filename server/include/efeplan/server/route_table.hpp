@@ -51,6 +51,8 @@ extern const std::vector<std::string_view> kNoQuery;
 extern const std::vector<std::string_view> kListRunsQuery;
 extern const std::vector<std::string_view> kTrajectoriesQuery;
 extern const std::vector<std::string_view> kListSweepsQuery;
+extern const std::vector<std::string_view> kListAgentsQuery;
+extern const std::vector<std::string_view> kAgentStepsQuery;
 
 // Every API route, in registration order.
 const std::vector<Route>& route_table();
