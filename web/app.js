@@ -1,10 +1,11 @@
-// efeplan dashboard: five views (Plan, Landscape, Accuracy, Runs, Sweeps)
-// behind keyboard-usable tabs, routed by the URL hash (#plan, #landscape,
-// #accuracy, #runs, #runs/<id>, #runs/compare/<id>,<id>..., #sweeps,
-// #sweeps/<id>). Every form is built from the server's
+// efeplan dashboard: six views (Plan, Landscape, Accuracy, Runs, Sweeps,
+// Agents) behind keyboard-usable tabs, routed by the URL hash (#plan,
+// #landscape, #accuracy, #runs, #runs/<id>, #runs/compare/<id>,<id>...,
+// #sweeps, #sweeps/<id>, #agents, #agents/<id>). Every form is built from the server's
 // GET /v1/capabilities; <body data-ready> is set once they all are.
 
 import { AccuracyView } from './js/accuracy.js';
+import { AgentsView } from './js/agents.js';
 import { api } from './js/api.js';
 import { LandscapeView } from './js/landscape.js';
 import { PlanView } from './js/plan.js';
@@ -12,7 +13,7 @@ import { resizeWithin } from './js/plots.js';
 import { RunsView } from './js/runs.js';
 import { SweepsView } from './js/sweeps.js';
 
-const TABS = ['plan', 'landscape', 'accuracy', 'runs', 'sweeps'];
+const TABS = ['plan', 'landscape', 'accuracy', 'runs', 'sweeps', 'agents'];
 
 function showGlobalError(message) {
   const el = document.getElementById('global-error');
@@ -33,6 +34,7 @@ function parseRoute() {
   if (tab === 'runs' && id === 'compare') return { tab: 'runs', compare: (rest || '').split(',').filter(Boolean) };
   if (tab === 'runs' && id) return { tab: 'runs', runId: id };
   if (tab === 'sweeps' && id) return { tab: 'sweeps', sweepId: id };
+  if (tab === 'agents' && id) return { tab: 'agents', agentId: id };
   return { tab: TABS.includes(tab) ? tab : 'plan' };
 }
 
@@ -117,6 +119,7 @@ function main() {
     accuracy: new AccuracyView(),
     runs,
     sweeps,
+    agents: new AgentsView({ navigate }),
   };
   Promise.all(Object.values(views).map((v) => v.ready)).then(() => { document.body.dataset.ready = 'true'; });
   setupTabs();
