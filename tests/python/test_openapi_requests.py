@@ -107,6 +107,21 @@ class OpenApiRequestsTest(unittest.TestCase):
         api.trajectories(run["id"], agent="EFE1", rep=1, limit=1, offset=0)
         list(api.iter_trajectories(run["id"], agent="EFE2", page_size=1))
         api.delete_run(run["id"])
+        # An agent: created with every field, stepped with and without an
+        # observation, read, listed, its history paged, deleted.
+        agent = api.create_agent(data.paper_plan(), name="robot", filter="ET2",
+                                 constraints={"keep_out": [{"center": [0, 0], "radius": 0.3}],
+                                              "max_probability": 0.05},
+                                 initial_controls=[[0, 0]] * 5)
+        api.step_agent(agent["id"], [0.5, -0.8], control=agent["control"], index=1,
+                       true_state=[0.1, 0.2, 0, 0], time_budget_ms=50, response="full")
+        api.step_agent(agent["id"], None, response={"plan": True, "filter": True, "time_ms": True})
+        api.get_agent(agent["id"])
+        api.list_agents(limit=1, offset=0)
+        list(api.iter_agents(page_size=1))
+        api.agent_history(agent["id"], limit=1, offset=1)
+        list(api.iter_agent_history(agent["id"], page_size=1))
+        api.delete_agent(agent["id"])
 
         result = validate(document, sent)
         self.assertEqual(result.returncode, 0, result.stdout + result.stderr)

@@ -207,7 +207,7 @@ export class PlanView {
     const scenario = {
       model: r.model,
       initial_state: r.belief.mean,
-      initial_belief: r.belief,
+      belief: r.belief,
       goal: r.goal,
       horizon: r.horizon,
     };

@@ -23,14 +23,14 @@ const POLL_MS = 500;
 export const CUSTOM = 'custom';
 
 export const RUN_PATHS = {
-  model: '/scenario/model', mean: '/scenario/initial_belief/mean', cov: '/scenario/initial_belief/cov',
+  model: '/scenario/model', mean: '/scenario/belief/mean', cov: '/scenario/belief/cov',
   goal: '/scenario/goal', bounds: '/scenario/control_bounds', initial: '/scenario/initial_state',
 };
 
 // A set-up of your own starts from the paper's first step.
 function customScenario() {
   const p = paperPlanRequest();
-  return { model: p.model, initial_state: p.belief.mean.slice(), initial_belief: p.belief, goal: p.goal, horizon: p.horizon, steps: 30, control_bounds: p.control_bounds };
+  return { model: p.model, initial_state: p.belief.mean.slice(), belief: p.belief, goal: p.goal, horizon: p.horizon, steps: 30, control_bounds: p.control_bounds };
 }
 
 export function agentTags(names) {
@@ -143,7 +143,7 @@ export class RunList {
       { path: '/scenario/horizon', label: 'Planning horizon', kind: 'int', optional: true, placeholder: 'from the preset' },
       ...modelFields(caps, '/scenario/model', fit).map(inCustom),
       inCustom({ group: 'True start', path: '/scenario/initial_state', label: (r) => `x_0 of the true system (${caps.stateLabels(getAt(r, '/scenario/model/dynamics')).join(', ')})`, kind: 'vector' }),
-      ...beliefGoalFields(caps, { model: '/scenario/model', mean: '/scenario/initial_belief/mean', cov: '/scenario/initial_belief/cov', goal: '/scenario/goal', beliefGroup: 'Initial belief' }).map(inCustom),
+      ...beliefGoalFields(caps, { model: '/scenario/model', mean: '/scenario/belief/mean', cov: '/scenario/belief/cov', goal: '/scenario/goal', beliefGroup: 'Initial belief' }).map(inCustom),
       ...boundsFields(caps, { model: '/scenario/model', bounds: '/scenario/control_bounds', group: 'Controls' }).map(inCustom),
       ...(warm ? [inCustom({ group: 'Controls', path: '/scenario/warm_start', label: 'Warm start of each step\'s plan', kind: 'select', optional: true, options: warm.enum, placeholder: `default ${warm.default}` })] : []),
       // Keep-out disks apply to a preset's scenario too (they override nothing).
@@ -166,7 +166,7 @@ export class RunList {
       select: document.getElementById('run-place'),
       targets: () => (custom(this.form.request) ? [...placementTargets(caps, this.form.request, at), ...keepOutTargets(caps, this.form.request, '/scenario/constraints')] : []),
       place: (id, p, { final }) => {
-        const now = placeKeepOut(this.form.request, '/scenario/constraints', id, p) || placeInto(caps, this.form.request, id, p, { ...at, starts: ['/scenario/initial_state', '/scenario/initial_belief/mean'], fit });
+        const now = placeKeepOut(this.form.request, '/scenario/constraints', id, p) || placeInto(caps, this.form.request, id, p, { ...at, starts: ['/scenario/initial_state', '/scenario/belief/mean'], fit });
         this.form.refresh();
         if (final) this.form.onChange(this.form.request); else this.renderScenario();
         return now;
