@@ -280,7 +280,8 @@ json agent_step_record(const AgentSpec& spec, const AgentStepRequest& request,
   return rec;
 }
 
-void agent_step_failure(const Status& st, const PlanResult& plan) {
+void agent_step_failure(const Status& st, const PlanResult& plan,
+                        const AgentStepRequest& request) {
   if (st.field == "observation" || st.field == "control") {
     detail::core_failure(st, "/" + st.field, "the filter step failed");
   }
@@ -288,7 +289,7 @@ void agent_step_failure(const Status& st, const PlanResult& plan) {
   detail::reject(codes::kPlanFailed,
                  std::string("no usable plan from the new belief (solver status ") +
                      solver_status_name(plan.solver_status) + "): " + st.message,
-                 "/observation");
+                 request.input.observation ? "/observation" : "/control");
 }
 
 }  // namespace efeplan::api

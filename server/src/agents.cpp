@@ -148,7 +148,7 @@ std::string AgentService::step(const std::string& id, const json& request) {
     AgentStepResult result;
     AgentState next;
     if (const Status st = agent_step(e->spec.core, e->state, in.input, result, next); !st.ok()) {
-      api::agent_step_failure(st, result.plan);
+      api::agent_step_failure(st, result.plan, in);
     }
     const std::string text = api::dump(api::agent_step_json(e->spec, in, result, next));
     AgentStepRecord row;

@@ -65,7 +65,10 @@ json agent_step_record(const AgentSpec& spec, const AgentStepRequest& request,
                        const AgentStepResult& result, const AgentState& next);
 
 // A failed core step (filter or plan), from the data the request gave, as
-// ApiError(422) with the pointer of the field it is about.
-[[noreturn]] void agent_step_failure(const Status& st, const PlanResult& plan);
+// ApiError(422) with the pointer of the field it is about (a plan that
+// fails from the new belief: the observation, or the control of a
+// predict-only step).
+[[noreturn]] void agent_step_failure(const Status& st, const PlanResult& plan,
+                                     const AgentStepRequest& request);
 
 }  // namespace efeplan::api
