@@ -89,7 +89,7 @@ AgentSpec parse_spec(const json& request, const Limits& limits, bool stored) {
   const Field r(request, "");
   std::vector<std::string_view> allowed = {
       "name",   "model",       "belief",   "goal",   "objective",        "horizon",
-      "control_bounds", "solver", "constraints", "filter", "initial_controls"};
+      "control_bounds", "solver", "constraints", "filter", "initial_controls", "goal_position"};
   const std::vector<std::string> fkeys = filter_param_keys();
   for (const std::string& k : fkeys) allowed.emplace_back(k);
   r.allow_only(allowed, stored ? "a stored agent" : "an agent");
@@ -100,6 +100,22 @@ AgentSpec parse_spec(const json& request, const Limits& limits, bool stored) {
   spec.initial_belief = detail::parse_belief(r.required("belief"), c.model);
   const detail::GoalWire goal = detail::parse_goal(r.required("goal"), c.model);
   c.goal = goal.goal;
+  // Where the goal is on the plane, for pictures (as a run scenario's
+  // goal_position): given; else the goal's state; else the position whose
+  // observation is the goal mean, for sensors that determine it; else none.
+  std::optional<PointVec> goal_position;
+  {
+    const Sensor& sensor = c.model.sensor;
+    const auto pd = static_cast<Eigen::Index>(sensor.position_indices().size());
+    if (auto gp = r.optional("goal_position")) {
+      goal_position =
+          gp->vector<PointVec>(pd, std::to_string(pd) + " (the sensor's position components)");
+    } else if (goal.state) {
+      goal_position = sensor.position_of(*goal.state);
+    } else if (PointVec p; sensor.position_from_observation(goal.goal.mean, p).ok()) {
+      goal_position = p;
+    }
+  }
   c.objective = detail::parse_objective(r.required("objective"), c.model,
                                         goal.state ? &*goal.state : nullptr);
   c.plan = detail::parse_plan_options(r, c.model, limits);
@@ -128,6 +144,7 @@ AgentSpec parse_spec(const json& request, const Limits& limits, bool stored) {
   j["model"] = c.model;
   j["belief"] = spec.initial_belief;
   j["goal"] = c.goal;
+  if (goal_position) j["goal_position"] = *goal_position;
   j["objective"] = c.objective;
   j["horizon"] = c.plan.horizon;
   j["control_bounds"] = c.plan.bounds;

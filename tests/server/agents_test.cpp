@@ -8,7 +8,9 @@
 
 #include <Eigen/Dense>
 #include <atomic>
+#include <cmath>
 #include <csignal>
+#include <random>
 #include <string>
 #include <thread>
 #include <vector>
@@ -407,6 +409,110 @@ TEST_F(Agents, KillNineAndRestartGoOnFromTheLastAcknowledgedStep) {
 // Two servers on one PostgreSQL database: an agent made on one is stepped on
 // both; racing steps with an index, one wins and the other gets 409 (the
 // conditional write, whichever server's copy is stale).
+// An agent with a keep-out disk at the station: EFE1 heads for the station
+// without one (the paper's experiment). Every answered plan either keeps the
+// reported bound at or below max_probability at each planned step or says
+// `infeasible`; the bound is checked against a Monte Carlo estimate of
+// P(position in disk) from the stored plan's predicted position Gaussians
+// (the bound may not under-state it).
+TEST_F(Agents, KeepOutConstraintsHoldAtEveryStepOfTheLoop) {
+  start();
+  auto c = server_->client();
+  json req = paper_agent_request();
+  req["name"] = "keep-out robot";
+  req["objective"] = {{"agent", "EFE1"}, {"wrap_angles", false}};
+  constexpr double kP = 0.05, kRadius = 0.3;
+  req["constraints"] = {{"keep_out", {{{"center", {0.0, 0.0}}, {"radius", kRadius}}}},
+                        {"max_probability", kP}};
+  req["solver"] = {{"strategy", "single"}, {"algorithm", "LD_LBFGS"}, {"time_limit_ms", 0}};
+  const Reply created = post(c, "/v1/agents", req);
+  ASSERT_EQ(created.status, 201) << created.body;
+  const std::string id = created.j["id"].get<std::string>();
+  // A noise-free robot driven by the answered controls.
+  Eigen::Vector4d x(0.0, -1.0, 0.0, 0.0);
+  json u = created.j["control"];
+  int feasible_plans = 0;
+  for (int k = 1; k <= 12; ++k) {
+    for (int a = 0; a < 2; ++a) {
+      x(a) += 0.5 * x(a + 2) + 0.125 * u[static_cast<std::size_t>(a)].get<double>();
+      x(a + 2) += 0.5 * u[static_cast<std::size_t>(a)].get<double>();
+    }
+    const json y = {std::hypot(x(0), x(1)), std::atan2(x(1), x(0))};
+    const Reply r = post(c, "/v1/agents/" + id + "/steps",
+                         {{"index", k}, {"observation", y}, {"response", "full"}});
+    ASSERT_EQ(r.status, 200) << r.body;
+    const json& plan = r.j["plan"];
+    ASSERT_TRUE(plan.contains("keep_out")) << r.body;
+    if (plan["solver"]["status"] != "infeasible") {
+      ++feasible_plans;
+      EXPECT_TRUE(plan["keep_out"]["satisfied"].get<bool>()) << "step " << k;
+      for (const json& st : plan["steps"]) {
+        EXPECT_LE(st["keep_out_probability"].get<double>(), kP + 1e-9) << "step " << k;
+        EXPECT_LE(st["keep_out_exact_probability"].get<double>(),
+                  st["keep_out_probability"].get<double>() + 1e-12);
+      }
+    }
+    u = r.j["control"];
+  }
+  EXPECT_GE(feasible_plans, 6);  // the first steps may be infeasible (S_0 = 0.5 I)
+
+  // The stored plans' predicted positions: Monte Carlo of P(in disk).
+  const Reply hist = get(c, "/v1/agents/" + id + "/steps?limit=100");
+  ASSERT_EQ(hist.status, 200) << hist.body;
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n01;
+  int checked = 0;
+  for (const json& rec : hist.j["steps"]) {
+    const json& steps = rec["plan"]["steps"];
+    ASSERT_EQ(steps.size(), 5u);
+    for (const json& st : steps) {
+      const Eigen::Vector2d mean(st["mean"][0].get<double>(), st["mean"][1].get<double>());
+      const Eigen::Matrix2d cov = mat(st["position_cov"]);
+      const Eigen::Matrix2d L = Eigen::LLT<Eigen::Matrix2d>(cov).matrixL();
+      constexpr int kSamples = 40000;
+      int inside = 0;
+      for (int i = 0; i < kSamples; ++i) {
+        const Eigen::Vector2d z = mean + L * Eigen::Vector2d(n01(rng), n01(rng));
+        if (z.norm() < kRadius) ++inside;
+      }
+      const double p_mc = static_cast<double>(inside) / kSamples;
+      const double se = std::sqrt(std::max(p_mc * (1 - p_mc), 1e-6) / kSamples);
+      EXPECT_LE(p_mc, st["keep_out_probability"].get<double>() + 4 * se + 1e-4);
+      EXPECT_NEAR(p_mc, st["keep_out_exact_probability"].get<double>(), 4 * se + 1e-4);
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 13 * 5);
+}
+
+// Where the goal is on the plane is stored with the agent (its pictures
+// draw it): the goal's state; the position whose range and bearing are the
+// goal mean (r = 2, bearing pi/3 from the station at the origin); or given.
+TEST_F(Agents, TheGoalsPositionIsStoredInTheConfig) {
+  start();
+  auto c = server_->client();
+  const std::string from_state = create(c, paper_agent_request());
+  const json g1 = get(c, "/v1/agents/" + from_state).j["config"]["goal_position"];
+  ASSERT_EQ(g1.size(), 2u);
+  EXPECT_NEAR(g1[0].get<double>(), 0.0, 1e-12);
+  EXPECT_NEAR(g1[1].get<double>(), 1.0, 1e-12);
+  json req = paper_agent_request();
+  const double pi = std::acos(-1.0);
+  req["goal"] = {{"mean", {2.0, pi / 3}}, {"cov", {{0.5, 0.0}, {0.0, 0.5}}}};
+  const std::string from_mean = create(c, req);
+  const json g2 = get(c, "/v1/agents/" + from_mean).j["config"]["goal_position"];
+  ASSERT_EQ(g2.size(), 2u);
+  EXPECT_NEAR(g2[0].get<double>(), 2.0 * std::cos(pi / 3), 1e-12);
+  EXPECT_NEAR(g2[1].get<double>(), 2.0 * std::sin(pi / 3), 1e-12);
+  req["goal_position"] = {0.25, -0.5};
+  const std::string given = create(c, req);
+  EXPECT_EQ(get(c, "/v1/agents/" + given).j["config"]["goal_position"], json({0.25, -0.5}));
+  req["goal_position"] = {0.25};
+  const Reply bad = post(c, "/v1/agents", req);
+  EXPECT_EQ(bad.status, 422) << bad.body;
+  EXPECT_EQ(bad.j["error"]["path"], "/goal_position");
+}
+
 TEST(AgentsOnPostgres, TwoServersRacingOnOneAgent) {
   PgCluster pg;
   if (!pg.ok()) GTEST_SKIP() << "PostgreSQL cannot start here: " << pg.why();

@@ -549,8 +549,11 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     const beliefs = await page.evaluate(() => {
       const gd = document.getElementById('agent-path-plot');
       return { belief: gd.data.find((t) => t.meta && t.meta.kind === 'belief'), ellipses: gd.data.filter((t) => t.meta && t.meta.kind === 'ellipse').length,
-        truth: gd.data.find((t) => t.meta && t.meta.kind === 'true'), plan: gd.data.find((t) => t.meta && t.meta.kind === 'plan') };
+        truth: gd.data.find((t) => t.meta && t.meta.kind === 'true'), plan: gd.data.find((t) => t.meta && t.meta.kind === 'plan'),
+        goal: gd.data.find((t) => t.meta && t.meta.kind === 'goal') };
     });
+    // The goal marker sits at the goal's position (its state's x1, x2).
+    assert.deepEqual([beliefs.goal.x[0], beliefs.goal.y[0]], [0, 1]);
     closeArrays(beliefs.belief.x.slice(1), answers.map((a) => a.belief.mean[0]), 'belief x1');
     closeArrays(beliefs.belief.y.slice(1), answers.map((a) => a.belief.mean[1]), 'belief x2');
     assert.equal(beliefs.ellipses, 5);

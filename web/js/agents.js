@@ -191,7 +191,9 @@ export class AgentsView {
         meta: { kind: 'plan' },
       });
     }
-    const goal = cfg.goal && Array.isArray(cfg.goal.state) ? cfg.goal.state : null;
+    // The server stores where the goal is on the plane (goal_position: the
+    // goal's state, or the position its observation mean fixes).
+    const goal = Array.isArray(cfg.goal_position) ? cfg.goal_position : null;
     if (goal) traces.push(pointTrace('goal', 'goal', goal, 'star', '#009E73'));
     draw(document.getElementById('agent-path-plot'), traces, baseLayout({
       title: { text: 'Path, belief and plan', font: { size: 14 } },
