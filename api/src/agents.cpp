@@ -3,6 +3,7 @@
 #include "efeplan/api/agents.hpp"
 
 #include <cmath>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -92,49 +93,81 @@ AgentSpec parse_spec(const json& request, const Limits& limits, bool stored) {
       "control_bounds", "solver", "constraints", "filter", "initial_controls", "goal_position"};
   const std::vector<std::string> fkeys = filter_param_keys();
   for (const std::string& k : fkeys) allowed.emplace_back(k);
-  r.allow_only(allowed, stored ? "a stored agent" : "an agent");
+  detail::Collector col;  // every independent mistake, in the order of the checks
+  col.check([&] { r.allow_only(allowed, stored ? "a stored agent" : "an agent"); });
   AgentSpec spec;
-  if (auto n = r.optional("name")) spec.name = n->string(100);
+  col.check([&] {
+    if (auto n = r.optional("name")) spec.name = n->string(100);
+  });
+  std::optional<Approximation> filter;
+  const auto ff = r.optional("filter");
+  if (ff) filter = col.value([&] { return detail::parse_approximation(*ff); });
+  // The rest needs the model's dimensions: without a valid model the other
+  // required fields are only looked for.
+  const auto model = col.value([&] { return detail::parse_model(r.required("model")); });
+  if (!model) {
+    for (const char* key : {"belief", "goal", "objective", "horizon"}) {
+      col.check([&] { (void)r.required(key); });
+    }
+    col.finish();
+  }
   AgentConfig& c = spec.core;
-  c.model = detail::parse_model(r.required("model"));
-  spec.initial_belief = detail::parse_belief(r.required("belief"), c.model);
-  const detail::GoalWire goal = detail::parse_goal(r.required("goal"), c.model);
-  c.goal = goal.goal;
+  c.model = *model;
+  const auto belief = col.value([&] { return detail::parse_belief(r.required("belief"), c.model); });
+  const auto goal = col.value([&] { return detail::parse_goal(r.required("goal"), c.model); });
   // Where the goal is on the plane, for pictures (as a run scenario's
   // goal_position): given; else the goal's state; else the position whose
   // observation is the goal mean, for sensors that determine it; else none.
   std::optional<PointVec> goal_position;
-  {
-    const Sensor& sensor = c.model.sensor;
-    const auto pd = static_cast<Eigen::Index>(sensor.position_indices().size());
-    if (auto gp = r.optional("goal_position")) {
-      goal_position =
-          gp->vector<PointVec>(pd, std::to_string(pd) + " (the sensor's position components)");
-    } else if (goal.state) {
-      goal_position = sensor.position_of(*goal.state);
-    } else if (PointVec p; sensor.position_from_observation(goal.goal.mean, p).ok()) {
-      goal_position = p;
-    }
+  const Sensor& sensor = c.model.sensor;
+  const auto pd = static_cast<Eigen::Index>(sensor.position_indices().size());
+  if (auto gp = r.optional("goal_position")) {
+    goal_position = col.value([&] {
+      return gp->vector<PointVec>(pd, std::to_string(pd) + " (the sensor's position components)");
+    });
+  } else if (goal && goal->state) {
+    goal_position = sensor.position_of(*goal->state);
+  } else if (PointVec p; goal && sensor.position_from_observation(goal->goal.mean, p).ok()) {
+    goal_position = p;
   }
-  c.objective = detail::parse_objective(r.required("objective"), c.model,
-                                        goal.state ? &*goal.state : nullptr);
-  c.plan = detail::parse_plan_options(r, c.model, limits);
-  spec.initial_controls = c.plan.initial_controls;
-  c.plan.initial_controls.reset();
-  if (auto fk = r.optional("constraints")) c.plan.keep_out = detail::parse_constraints(*fk, c.model);
-  c.filter = c.objective.approximation;
-  c.filter_ut = c.objective.ut;
-  if (auto f = r.optional("filter")) {
-    c.filter = detail::parse_approximation(*f);
-    c.filter_ut = detail::read_rule_block(r, c.filter, c.model, "filter_");
+  std::optional<Objective> objective;
+  if (goal) {
+    objective = col.value([&] {
+      return detail::parse_objective(r.required("objective"), c.model,
+                                     goal->state ? &*goal->state : nullptr);
+    });
   } else {
+    col.check([&] { (void)r.required("objective"); });
+  }
+  const auto plan = col.value([&] { return detail::parse_plan_options(r, c.model, limits); });
+  std::optional<KeepOut> keep_out;
+  if (auto fk = r.optional("constraints")) {
+    keep_out = col.value([&] { return detail::parse_constraints(*fk, c.model); });
+  }
+  std::optional<UtParams> filter_ut;
+  if (ff && filter) {
+    filter_ut = col.value([&] { return detail::read_rule_block(r, *filter, c.model, "filter_"); });
+  } else if (!ff) {
     for (const std::string& k : fkeys) {
       if (r.has(k)) {
-        detail::reject(codes::kUnknownField, "'" + k + "' needs 'filter' (the approximation it "
-                                             "belongs to)", r.path_to(k));
+        col.check([&] {
+          detail::reject(codes::kUnknownField,
+                         "'" + k + "' needs 'filter' (the approximation it belongs to)",
+                         r.path_to(k));
+        });
       }
     }
   }
+  col.finish();
+  spec.initial_belief = *belief;
+  c.goal = goal->goal;
+  c.objective = *objective;
+  c.plan = *plan;
+  spec.initial_controls = c.plan.initial_controls;
+  c.plan.initial_controls.reset();
+  if (keep_out) c.plan.keep_out = *keep_out;
+  c.filter = filter ? *filter : c.objective.approximation;
+  c.filter_ut = filter_ut ? *filter_ut : c.objective.ut;
   if (const Status st = c.validate(); !st.ok()) detail::core_failure(st, "", "invalid agent");
 
   // The normalised config, in the canonical forms of the readers above.
@@ -167,38 +200,54 @@ AgentSpec agent_from_config(const json& config, const Limits& limits) {
 
 AgentStepRequest parse_agent_step(const json& request, const AgentSpec& spec) {
   const Field r(request, "");
-  r.allow_only({"index", "control", "observation", "true_state", "time_budget_ms", "response"},
-               "an agent step");
+  detail::Collector col;  // every independent mistake, in the order of the checks
+  col.check([&] {
+    r.allow_only({"index", "control", "observation", "true_state", "time_budget_ms", "response"},
+                 "an agent step");
+  });
   const Model& model = spec.core.model;
   const int du = model.control_dim(), dy = model.obs_dim(), dx = model.state_dim();
   AgentStepRequest out;
-  if (auto i = r.optional("index")) out.index = i->integer(1, (1LL << 53));
-  if (auto u = r.optional("control")) {
-    out.input.control = u->vector<ControlVec>(du, "D_u = " + std::to_string(du));
-  }
-  if (auto y = r.optional("observation"); y && !y->value().is_null()) {
-    out.input.observation = y->vector<ObsVec>(dy, "D_y = " + std::to_string(dy));
-  }
-  if (auto x = r.optional("true_state")) {
-    out.true_state = x->vector<StateVec>(dx, "D_x = " + std::to_string(dx));
-  }
-  if (auto b = r.optional("time_budget_ms")) {
-    const double v = b->number_in(0, kMaxBudgetMs);
-    if (!(v > 0)) b->fail(codes::kOutOfRange, "time_budget_ms must be above zero");
-    out.input.budget_ms = v;
-  }
-  if (auto p = r.optional("response")) {
-    if (p->value().is_string()) {
-      const std::string v = detail::choose(*p, {"compact", "full"}, "response");
-      if (v == "full") out.parts = AgentResponseParts{true, true, true};
-    } else {
-      p->expect_object();
-      p->allow_only({"plan", "filter", "time_ms"}, "the response options");
-      if (auto f = p->optional("plan")) out.parts.plan = f->boolean();
-      if (auto f = p->optional("filter")) out.parts.filter = f->boolean();
-      if (auto f = p->optional("time_ms")) out.parts.time_ms = f->boolean();
+  col.check([&] {
+    if (auto i = r.optional("index")) out.index = i->integer(1, (1LL << 53));
+  });
+  col.check([&] {
+    if (auto u = r.optional("control")) {
+      out.input.control = u->vector<ControlVec>(du, "D_u = " + std::to_string(du));
     }
-  }
+  });
+  col.check([&] {
+    if (auto y = r.optional("observation"); y && !y->value().is_null()) {
+      out.input.observation = y->vector<ObsVec>(dy, "D_y = " + std::to_string(dy));
+    }
+  });
+  col.check([&] {
+    if (auto x = r.optional("true_state")) {
+      out.true_state = x->vector<StateVec>(dx, "D_x = " + std::to_string(dx));
+    }
+  });
+  col.check([&] {
+    if (auto b = r.optional("time_budget_ms")) {
+      const double v = b->number_in(0, kMaxBudgetMs);
+      if (!(v > 0)) b->fail(codes::kOutOfRange, "time_budget_ms must be above zero");
+      out.input.budget_ms = v;
+    }
+  });
+  col.check([&] {
+    if (auto p = r.optional("response")) {
+      if (p->value().is_string()) {
+        const std::string v = detail::choose(*p, {"compact", "full"}, "response");
+        if (v == "full") out.parts = AgentResponseParts{true, true, true};
+      } else {
+        p->expect_object();
+        p->allow_only({"plan", "filter", "time_ms"}, "the response options");
+        if (auto f = p->optional("plan")) out.parts.plan = f->boolean();
+        if (auto f = p->optional("filter")) out.parts.filter = f->boolean();
+        if (auto f = p->optional("time_ms")) out.parts.time_ms = f->boolean();
+      }
+    }
+  });
+  col.finish();
   return out;
 }
 

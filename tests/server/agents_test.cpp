@@ -513,6 +513,34 @@ TEST_F(Agents, TheGoalsPositionIsStoredInTheConfig) {
   EXPECT_EQ(bad.j["error"]["path"], "/goal_position");
 }
 
+// A request with several independent mistakes gets them all in one answer
+// (error.details, the first also as error.code/message/path), as every
+// other request does; nothing is stored.
+TEST_F(Agents, EveryIndependentMistakeInOneAnswer) {
+  start();
+  auto c = server_->client();
+  json req = paper_agent_request();
+  req["belief"]["mean"] = {0.0, -1.0};  // D_x = 4
+  req["horizon"] = 0;
+  req["colour"] = "red";
+  const Reply bad = post(c, "/v1/agents", req);
+  ASSERT_EQ(bad.status, 422) << bad.body;
+  std::vector<std::string> paths;
+  for (const json& d : bad.j["error"]["details"]) paths.push_back(d["path"].get<std::string>());
+  EXPECT_EQ(paths, (std::vector<std::string>{"/colour", "/belief/mean", "/horizon"})) << bad.body;
+  EXPECT_EQ(bad.j["error"]["path"], "/colour");
+  EXPECT_EQ(get(c, "/v1/agents").j["total"], 0);
+
+  const std::string id = create(c, paper_agent_request());
+  const Reply bad_step = post(c, "/v1/agents/" + id + "/steps",
+                              {{"index", 1}, {"observation", {1.0}}, {"control", {0.0, "x"}}});
+  ASSERT_EQ(bad_step.status, 422) << bad_step.body;
+  paths.clear();
+  for (const json& d : bad_step.j["error"]["details"]) paths.push_back(d["path"].get<std::string>());
+  EXPECT_EQ(paths, (std::vector<std::string>{"/control/1", "/observation"})) << bad_step.body;
+  EXPECT_EQ(get(c, "/v1/agents/" + id).j["index"], 0);
+}
+
 TEST(AgentsOnPostgres, TwoServersRacingOnOneAgent) {
   PgCluster pg;
   if (!pg.ok()) GTEST_SKIP() << "PostgreSQL cannot start here: " << pg.why();
