@@ -565,6 +565,13 @@ describe('efeplan dashboard in Chromium', { skip: skipReason }, () => {
     assert.match(await page.innerText('#agent-step-label'), /step 7 of 7/);
     const controls = await plotData('agent-controls-plot');
     closeArrays(controls[0].y.slice(1), answers.map((a) => a.control[0]), 'controls u1');
+    // The control term is drawn without its constant T (D_u / 2) log(2 pi / eta)
+    // (eta = 1e-8, D_u = 2, T = 5): what is left, (eta / 2) sum |u|^2, is below 1e-7.
+    const efe = await plotData('agent-efe-plot');
+    const control = efe.find((t) => t.meta && t.meta.kind === 'control');
+    const constant = 5 * (2 / 2) * (Math.log(2 * Math.PI) - Math.log(1e-8));
+    assert.ok(Math.abs(control.meta.constant - constant) < 1e-9, `constant ${control.meta.constant}`);
+    for (const v of control.y) assert.ok(v > -1e-9 && v < 1e-7, `control term without its constant: ${v}`);
     // The slider goes back in time.
     await page.$eval('#agent-step', (el) => { el.value = '3'; el.dispatchEvent(new Event('input')); });
     await page.waitForFunction(() => /step 3 of 7/.test(document.getElementById('agent-step-label').textContent));

@@ -8,6 +8,7 @@
 
 import { api, describeError } from './api.js';
 import { ellipsePoints, fmt, positionBlock } from './geometry.js';
+import { controlConstant } from './plan.js';
 import { axis, baseLayout, draw, keepOutTraces, pointTrace, purge, stationTrace } from './plots.js';
 
 const POLL_MS = 1000;
@@ -211,12 +212,21 @@ export class AgentsView {
       { type: 'scatter', mode: 'lines+markers', name: 'u2', x: idx, y: u1, line: { shape: 'hv' }, meta: { kind: 'u2' } },
     ], baseLayout({ title: { text: 'Controls answered', font: { size: 14 } }, xaxis: axis('step'), yaxis: axis('control'), shapes: [cursor] }));
     const terms = (name) => this.steps.map((s) => (s.plan && s.plan.efe ? s.plan.efe[name] : null));
+    // The control term without its constant: over the horizon T it is
+    // T (D_u / 2) log(2 pi / eta) + sum (eta / 2) |u|^2; the constant is
+    // stated in the title and stays in the total.
+    const cfg = this.agent.config || {};
+    const eta = cfg.objective && typeof cfg.objective.control_precision === 'number' ? cfg.objective.control_precision : null;
+    const du = this.steps.length ? this.steps[0].control.length : 0;
+    const constant = eta && cfg.horizon ? cfg.horizon * controlConstant(du, eta) : 0;
+    const control = terms('control').map((v) => (v === null ? null : v - constant));
+    const title = constant ? `EFE of each step's plan (control without its constant ${fmt(constant, 4)} nats)` : 'EFE of each step\'s plan';
     draw(document.getElementById('agent-efe-plot'), [
       { type: 'scatter', mode: 'lines', name: 'risk', x: idx, y: terms('risk'), meta: { kind: 'risk' } },
       { type: 'scatter', mode: 'lines', name: 'ambiguity', x: idx, y: terms('ambiguity'), meta: { kind: 'ambiguity' } },
-      { type: 'scatter', mode: 'lines', name: 'control', x: idx, y: terms('control'), meta: { kind: 'control' } },
+      { type: 'scatter', mode: 'lines', name: constant ? 'control (η/2)|u|²' : 'control', x: idx, y: control, meta: { kind: 'control', constant } },
       { type: 'scatter', mode: 'lines', name: 'total', x: idx, y: terms('total'), line: { width: 3 }, meta: { kind: 'total' } },
-    ], baseLayout({ title: { text: 'EFE of each step\'s plan', font: { size: 14 } }, xaxis: axis('step'), yaxis: axis('nats'), shapes: [cursor] }));
+    ], baseLayout({ title: { text: title, font: { size: 14 } }, xaxis: axis('step'), yaxis: axis('nats'), shapes: [cursor] }));
   }
 
   drawTable(step) {
