@@ -107,9 +107,9 @@ class Agents : public ::testing::Test {
     }
   }
   std::string create(httplib::Client& c, const json& request) {
-    const Reply r = post(c, "/v1/agents", request);
+    Reply r = post(c, "/v1/agents", request);
     EXPECT_EQ(r.status, 201) << r.body;
-    return r.j.value("id", std::string());
+    return r.status == 201 ? r.j["id"].get<std::string>() : std::string();
   }
 
   TempDir dir_;
