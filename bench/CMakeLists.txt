@@ -3,7 +3,7 @@ target_link_libraries(efeplan-bench-planner PRIVATE efeplan::planner benchmark::
 
 # Planning quality: the default plan against a dense multi-start reference.
 add_executable(efeplan-plan-quality plan_quality/main.cpp)
-target_link_libraries(efeplan-plan-quality PRIVATE efeplan::planner efeplan::warnings)
+target_link_libraries(efeplan-plan-quality PRIVATE efeplan::planner NLopt::nlopt_cxx efeplan::warnings)
 
 # One agent step in-process (filter + warm-started plan) and the store's
 # write of it.

@@ -1,36 +1,55 @@
 // The keep-out planner: the EFE plan under the chance constraints
 // g_i(u) = z_i(m_t(u)) - z* <= 0 of keep_out.hpp.
 //
-//  1. The unconstrained plan (plan() without disks, the caller's strategy).
-//     When it satisfies the constraints it is the constrained optimum too
-//     (the constrained minimum is never below the unconstrained one) and is
-//     returned as it is.
+//  1. The unconstrained plan (plan() without disks, the caller's strategy,
+//     half of the evaluations and of the time). When it satisfies the
+//     constraints it is the constrained optimum too (the constrained minimum
+//     is never below the unconstrained one) and is returned as it is, unless
+//     its half of the budget cut it short.
 //  2. Feasibility: the strategy of minimize() on V(u) = sum_i max(0, c_i)^2,
 //     c_i = g_i + margin, from the unconstrained plan, the caller's start and
 //     the default starts. It needs no EFE evaluation (microseconds). When no
 //     start reaches V = 0, the answer is `infeasible` with the plan of the
 //     smallest V: the least-violating plan.
-//  3. Augmented Lagrangian (Powell-Hestenes-Rockafellar) with the strategy of
-//     minimize() as the inner solver:
+//  3. SQP: NLopt's SLSQP on the EFE under c_i <= 0 and the control box, with
+//     the exact gradients of both (the constraints' Jacobian by one adjoint
+//     pass per constraint), from the feasible point and, under `auto`, from
+//     the unconstrained plan, the caller's start and the origin (the outside
+//     of a disk is not convex: going round it on either side are two local
+//     minima). Each run keeps its best point that satisfies every g_i <= 0;
+//     multipliers are fitted there to the near-active constraints by
+//     non-negative least squares on the free controls, and the point is
+//     tested for the KKT conditions below. The lowest EFE that passes is the
+//     answer.
+//  4. Only when no SQP run passes: an augmented Lagrangian
+//     (Powell-Hestenes-Rockafellar) with the strategy of minimize() as the
+//     inner solver, warm from SQP's best feasible point and its multipliers:
 //        L(u) = f(u) + (1 / 2 rho) sum_i (max(0, lambda_i + rho c_i)^2 - lambda_i^2),
 //     lambda_i <- max(0, lambda_i + rho c_i) after each inner solve, rho x 10
 //     when the largest violation did not fall to a quarter. The first inner
-//     solve runs from every start (the unconstrained plan, the feasible
-//     point, the default starts), the later ones from the last point.
+//     solve runs from SQP's point, the unconstrained plan and the feasible
+//     point, the later ones from the last point.
 //
 // The report is true: `converged` means the KKT conditions hold at the
 // returned controls: every c_i <= 0 (so every bound is at most
 // max_probability), the projected gradient of the Lagrangian
-// f + sum lambda_i c_i (which is the gradient of L at an inner solution) is
-// within gradient_tolerance * max(1, |f|), and complementarity
-// |lambda_i c_i| is within the same tolerance.
+// f + sum lambda_i c_i is within gradient_tolerance * max(1, |f|), and
+// complementarity |lambda_i c_i| is within the same tolerance. Whichever
+// phase found the multipliers (SQP's fit, or the augmented Lagrangian's
+// updates), the test is the same. On the seeded problems of
+// bench/plan_quality (--keep-out) SQP settles almost every problem in 5 to
+// 60 evaluations a run, where the augmented Lagrangian took 200 to 2,000.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cmath>
 #include <limits>
+#include <cstring>
 #include <string>
+
+#include <Eigen/Dense>
+#include <nlopt.hpp>
 
 #include "efeplan/keep_out.hpp"
 #include "efeplan/planner.hpp"
@@ -118,6 +137,213 @@ class LagrangianObjective final : public ObjectiveFunction {
   Status last_error;
 };
 
+
+// The constraints' Jacobian (num_constraints x n, row-major) at the point of
+// kev's last evaluate(): one adjoint pass per constraint.
+void constraint_jacobian(const KeepOutEvaluator& kev, double* jac, int n) {
+  const int m = kev.num_constraints();
+  std::vector<double> w(static_cast<size_t>(m), 0.0);
+  for (int i = 0; i < m; ++i) {
+    w[static_cast<size_t>(i)] = 1.0;
+    double* row = jac + static_cast<ptrdiff_t>(i) * n;
+    std::fill(row, row + n, 0.0);
+    kev.gradient(w.data(), row);
+    w[static_cast<size_t>(i)] = 0.0;
+  }
+}
+
+// Multiplier estimates at x for the constraints within kActive of their
+// limit: the non-negative least-squares fit of grad f + J^T lambda = 0 over
+// the variables not on a bound (an active-set loop that drops the most
+// negative multiplier until all are >= 0). Whether they make x a KKT point
+// is decided by the test of plan_keep_out, not here.
+constexpr double kActive = 1e-5;  // standard deviations
+std::vector<double> estimate_multipliers(const std::vector<double>& x, const std::vector<double>& gf,
+                                         const std::vector<double>& jac,
+                                         const std::vector<double>& c,
+                                         const std::vector<double>& lower,
+                                         const std::vector<double>& upper) {
+  const auto n = x.size();
+  const auto m = c.size();
+  std::vector<double> lambda(m, 0.0);
+  std::vector<size_t> free_vars, active;
+  for (size_t j = 0; j < n; ++j) {
+    const double w = upper[j] - lower[j];
+    const double eps = kActiveBoundTolerance * (std::isfinite(w) ? std::max(1.0, w) : 1.0);
+    if (x[j] > lower[j] + eps && x[j] < upper[j] - eps) free_vars.push_back(j);
+  }
+  for (size_t i = 0; i < m; ++i) {
+    if (c[i] >= -kActive) active.push_back(i);
+  }
+  while (!active.empty() && !free_vars.empty()) {
+    Eigen::MatrixXd M(free_vars.size(), active.size());
+    Eigen::VectorXd rhs(free_vars.size());
+    for (size_t r = 0; r < free_vars.size(); ++r) {
+      rhs(static_cast<Eigen::Index>(r)) = -gf[free_vars[r]];
+      for (size_t k = 0; k < active.size(); ++k) {
+        M(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(k)) = jac[active[k] * n + free_vars[r]];
+      }
+    }
+    const Eigen::VectorXd l = M.completeOrthogonalDecomposition().solve(rhs);
+    Eigen::Index worst = 0;
+    const double most_negative = l.minCoeff(&worst);
+    if (most_negative >= 0 || !l.allFinite()) {
+      if (l.allFinite()) {
+        for (size_t k = 0; k < active.size(); ++k) lambda[active[k]] = l(static_cast<Eigen::Index>(k));
+      }
+      break;
+    }
+    active.erase(active.begin() + worst);
+  }
+  return lambda;
+}
+
+// One run of NLopt's SLSQP on the EFE under the constraints c_i = g_i +
+// kMargin <= 0 and the control box. It keeps the best point that satisfies
+// g_i <= 0 (the lowest EFE among them); every evaluation is counted against
+// the caller's budget and clock, and a failed or non-finite one stops it.
+struct SqpResult {
+  bool have_feasible = false;
+  std::vector<double> x;
+  double f = std::numeric_limits<double>::infinity();
+  int evaluations = 0;
+  bool cancelled = false;
+  bool stopped_by_budget = false;  // the evaluation cap or the clock
+  Status error;                    // an evaluation that failed
+};
+
+class Sqp {
+ public:
+  Sqp(EfeEvaluator& ev, KeepOutEvaluator& kev, int n, int cap, Clock::time_point deadline,
+      bool has_deadline, const std::atomic<bool>* cancel)
+      : ev_(ev),
+        kev_(kev),
+        n_(n),
+        m_(kev.num_constraints()),
+        cap_(cap),
+        deadline_(deadline),
+        has_deadline_(has_deadline),
+        cancel_(cancel),
+        xc_(static_cast<size_t>(n)),
+        gc_(static_cast<size_t>(m_)) {}
+
+  SqpResult run(const std::vector<double>& x0, const std::vector<double>& lower,
+                const std::vector<double>& upper) {
+    std::vector<double> x = x0;
+    for (size_t j = 0; j < x.size(); ++j) x[j] = std::clamp(x[j], lower[j], upper[j]);
+    try {
+      nlopt::opt opt(nlopt::LD_SLSQP, static_cast<unsigned>(n_));
+      opt_ = &opt;
+      opt.set_lower_bounds(lower);
+      opt.set_upper_bounds(upper);
+      opt.set_min_objective(&Sqp::objective, this);
+      opt.add_inequality_mconstraint(&Sqp::constraints, this,
+                                     std::vector<double>(static_cast<size_t>(m_), 0.0));
+      opt.set_ftol_rel(1e-13);
+      opt.set_xtol_rel(1e-12);
+      opt.set_maxeval(cap_ + 1);  // the hard limit is the callback's
+      if (has_deadline_) {
+        opt.set_maxtime(std::max(1e-6, std::chrono::duration<double>(deadline_ - Clock::now()).count()));
+      }
+      double f = 0;
+      const nlopt::result r = opt.optimize(x, f);
+      if (r == nlopt::MAXEVAL_REACHED || r == nlopt::MAXTIME_REACHED) res_.stopped_by_budget = true;
+    } catch (const std::bad_alloc&) {
+      throw;
+    } catch (const std::exception&) {
+      // forced stops (budget, clock, cancel, a failed evaluation), roundoff
+      // and NLopt's generic failure: what was seen is kept in res_.
+    }
+    opt_ = nullptr;
+    return res_;
+  }
+
+ private:
+  bool stop() {
+    if (res_.evaluations >= cap_) {
+      res_.stopped_by_budget = true;
+      return true;
+    }
+    if (cancel_ != nullptr && cancel_->load(std::memory_order_relaxed)) {
+      res_.cancelled = true;
+      return true;
+    }
+    if (has_deadline_ && Clock::now() >= deadline_) {
+      res_.stopped_by_budget = true;
+      return true;
+    }
+    return false;
+  }
+
+  // Constraint values at x (reused when the objective was just called there).
+  bool constraints_at(const double* x) {
+    if (have_c_ && std::memcmp(x, xc_.data(), sizeof(double) * static_cast<size_t>(n_)) == 0) return true;
+    const Status st = kev_.evaluate(x, gc_.data());
+    if (!st.ok()) {
+      res_.error = st;
+      return false;
+    }
+    std::copy(x, x + n_, xc_.begin());
+    have_c_ = true;
+    return true;
+  }
+
+  static double objective(unsigned n, const double* x, double* grad, void* data) {
+    auto* s = static_cast<Sqp*>(data);
+    const double fallback = s->res_.have_feasible ? s->res_.f : 1e300;
+    if (!s->res_.error.ok() || s->stop()) {
+      if (grad != nullptr) std::fill(grad, grad + n, 0.0);
+      s->opt_->force_stop();
+      return fallback;
+    }
+    ++s->res_.evaluations;
+    double f = 0;
+    Status st = s->ev_.evaluate(x, grad, f);
+    bool finite = st.ok() && std::isfinite(f);
+    for (unsigned j = 0; finite && grad != nullptr && j < n; ++j) finite = std::isfinite(grad[j]);
+    if (!finite || !s->constraints_at(x)) {
+      if (s->res_.error.ok()) {
+        s->res_.error = st.ok() ? Status::Error(Code::kNonFinite, "the EFE or its gradient was not finite") : st;
+      }
+      if (grad != nullptr) std::fill(grad, grad + n, 0.0);
+      s->opt_->force_stop();
+      return fallback;
+    }
+    double worst = -std::numeric_limits<double>::infinity();
+    for (double g : s->gc_) worst = std::max(worst, g);
+    if (worst <= 0 && f < s->res_.f) {
+      s->res_.have_feasible = true;
+      s->res_.f = f;
+      s->res_.x.assign(x, x + n);
+    }
+    return f;
+  }
+
+  static void constraints(unsigned m, double* result, unsigned n, const double* x, double* grad,
+                          void* data) {
+    auto* s = static_cast<Sqp*>(data);
+    if (!s->constraints_at(x)) {
+      std::fill(result, result + m, 0.0);
+      if (grad != nullptr) std::fill(grad, grad + static_cast<size_t>(m) * n, 0.0);
+      s->opt_->force_stop();
+      return;
+    }
+    for (unsigned i = 0; i < m; ++i) result[i] = s->gc_[i] + kMargin;
+    if (grad != nullptr) constraint_jacobian(s->kev_, grad, static_cast<int>(n));
+  }
+
+  EfeEvaluator& ev_;
+  KeepOutEvaluator& kev_;
+  int n_, m_, cap_;
+  Clock::time_point deadline_;
+  bool has_deadline_;
+  const std::atomic<bool>* cancel_;
+  nlopt::opt* opt_ = nullptr;
+  std::vector<double> xc_, gc_;
+  bool have_c_ = false;
+  SqpResult res_;
+};
+
 }  // namespace
 
 Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goal,
@@ -132,8 +358,12 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
   const int m = kev.num_constraints();
 
   // 1. The unconstrained plan.
+  // It may spend half of the budget (evaluations and time): the rest is
+  // kept for the constrained phases when it violates the constraints.
   PlanOptions free_options = options;
   free_options.keep_out = KeepOut{};
+  free_options.solver.max_evaluations = std::max(1, options.solver.max_evaluations / 2);
+  if (options.solver.time_limit_ms > 0) free_options.solver.time_limit_ms = 0.5 * options.solver.time_limit_ms;
   PlanResult free;
   Status st = plan(model, belief, goal, objective, free_options, free, cancel);
   if (!st.ok()) {
@@ -151,7 +381,12 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
   KeepOutReport rep;
   st = keep_out_report(kev, x_free.data(), rep, false);
   if (!st.ok()) return st;
-  if (rep.satisfied) {
+  // A plan that satisfies the constraints is the answer, unless it was cut
+  // short by its half of the budget: then the constrained phases go on from
+  // it (it is their feasible point) with the other half.
+  const bool free_cut = free.solver_status == SolverStatus::kMaxEvaluations ||
+                        free.solver_status == SolverStatus::kTimeLimit;
+  if (rep.satisfied && !free_cut) {
     st = keep_out_report(kev, x_free.data(), rep);
     if (!st.ok()) return st;
     out = std::move(free);
@@ -180,6 +415,13 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
     }
     return o.max_evaluations >= 1;
   };
+  // Which of the two ran out, once budget() says one has.
+  const auto out_of_budget = [&]() {
+    const double spent = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    return options.solver.time_limit_ms > 0 && spent >= options.solver.time_limit_ms
+               ? SolverStatus::kTimeLimit
+               : SolverStatus::kMaxEvaluations;
+  };
   std::vector<std::vector<double>> start_list =
       default_starts(x_free, lower, upper, options.solver.starts, du);
   if (options.initial_controls) start_list.insert(start_list.begin() + 1, flat(*options.initial_controls));
@@ -200,8 +442,9 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
     SolverOptions o = options.solver;
     o.second_order = false;
     if (!budget(o)) {
-      status = options.solver.time_limit_ms > 0 ? SolverStatus::kTimeLimit
-                                                : SolverStatus::kMaxEvaluations;
+      status = out_of_budget();
+      message = "the budget ran out before a plan satisfying the keep-out constraints was "
+                "found; the least-violating plan found is returned";
     } else {
       MinimizeResult mr = minimize(v, start_list, lower, upper, o, cancel);
       used += mr.evaluations;
@@ -233,11 +476,95 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
     }
   }
 
-  // 3. Augmented Lagrangian.
+  // 3. SQP, and the augmented Lagrangian where it stops short.
   EfeEvaluator ev(model, belief, goal, objective, T);
   if (!ev.status().ok()) return ev.status();
   LagrangianObjective L(ev, kev);
+  Algorithm found_by = options.solver.algorithm;
+  bool sqp_converged = false;
+  std::vector<double> x_sqp;  // SQP's best feasible point short of KKT, if any
   if (have_feasible) {
+    // 3a. SLSQP on the constrained problem from the feasible point (and,
+    // under `auto`, from the unconstrained plan too: the outside of a disk
+    // is not convex, and the two may go round it on different sides). Its
+    // best feasible point is tested for the KKT conditions with multipliers
+    // fitted to the near-active constraints; the lowest EFE that passes is
+    // the answer.
+    std::vector<std::vector<double>> sqp_starts = {x_feasible};
+    if (options.solver.strategy == Strategy::kAuto) {
+      // start_list: the unconstrained plan, the caller's start (if any),
+      // the origin projected into the box, then the pseudo-random starts.
+      const size_t k = options.initial_controls ? 3 : 2;
+      for (size_t i = 0; i < std::min(k, start_list.size()); ++i) {
+        if (std::find(sqp_starts.begin(), sqp_starts.end(), start_list[i]) == sqp_starts.end()) {
+          sqp_starts.push_back(start_list[i]);
+        }
+      }
+    }
+    std::vector<double> g(static_cast<size_t>(m)), c(static_cast<size_t>(m)),
+        jac(static_cast<size_t>(m) * n), gf(n);
+    double best_kkt = std::numeric_limits<double>::infinity();
+    double best_other = std::numeric_limits<double>::infinity();
+    for (const auto& start : sqp_starts) {
+      SolverOptions o = options.solver;
+      if (!budget(o)) break;
+      const int cap = std::min(o.max_evaluations, 30 + 5 * static_cast<int>(n));
+      const bool has_deadline = o.time_limit_ms > 0;
+      const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                               std::chrono::duration<double, std::milli>(o.time_limit_ms));
+      Sqp sqp(ev, kev, static_cast<int>(n), cap, deadline, has_deadline, cancel);
+      const SqpResult r = sqp.run(start, lower, upper);
+      used += r.evaluations;
+      ++starts;
+      ++local_solves;
+      if (r.cancelled) return Status::Error(Code::kCancelled, "planning cancelled");
+      if (!r.have_feasible) continue;
+      st = kev.evaluate(r.x.data(), g.data());
+      if (!st.ok()) return st;
+      constraint_jacobian(kev, jac.data(), static_cast<int>(n));
+      double f = 0;
+      st = ev.evaluate(r.x.data(), gf.data(), f);
+      if (!st.ok()) return st;
+      double violation = 0;
+      for (size_t i = 0; i < c.size(); ++i) {
+        c[i] = g[i] + kMargin;
+        violation = std::max(violation, c[i]);
+      }
+      const std::vector<double> lambda = estimate_multipliers(r.x, gf, jac, c, lower, upper);
+      std::vector<double> gl = gf;
+      kev.gradient(lambda.data(), gl.data());  // at r.x: the last evaluate()
+      const double pg = projected_gradient_norm(r.x.data(), gl.data(), lower.data(), upper.data(),
+                                                static_cast<int>(n));
+      const double tol = options.solver.gradient_tolerance * std::max(1.0, std::abs(f));
+      double complementarity = 0, largest = 0;
+      for (size_t i = 0; i < c.size(); ++i) {
+        complementarity = std::max(complementarity, std::abs(lambda[i] * c[i]));
+        largest = std::max(largest, lambda[i]);
+      }
+      const bool kkt = violation <= kMargin && pg <= tol && complementarity <= tol;
+      if (kkt && f < best_kkt) {
+        best_kkt = f;
+        x = r.x;
+        L.lambda = lambda;
+        lagrangian_pg = pg;
+        tolerance = tol;
+        max_multiplier = largest;
+        sqp_converged = true;
+      } else if (!kkt && f < best_other) {
+        best_other = f;
+        x_sqp = r.x;
+        if (!sqp_converged) L.lambda = lambda;
+      }
+    }
+    if (sqp_converged) {
+      status = SolverStatus::kConverged;
+      message = "KKT conditions hold under the keep-out constraints";
+      found_by = Algorithm::kSLSQP;
+    }
+  }
+  if (have_feasible && !sqp_converged) {
+    // 3b. The augmented Lagrangian, warm from SQP's point and multipliers
+    // when it found a feasible one.
     std::vector<double> g(static_cast<size_t>(m));
     double prev_violation = std::numeric_limits<double>::infinity();
     double f_free = free.efe.total;
@@ -254,17 +581,17 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
       o.strategy = Strategy::kAuto;
       o.second_order = false;
       if (!budget(o)) {
-        status = options.solver.time_limit_ms > 0 &&
-                         std::chrono::duration<double, std::milli>(Clock::now() - t0).count() >=
-                             options.solver.time_limit_ms
-                     ? SolverStatus::kTimeLimit
-                     : SolverStatus::kMaxEvaluations;
+        status = out_of_budget();
         break;
       }
-      // The first solve starts from the unconstrained plan and the feasible
-      // point, the later ones from the last point.
+      // The first solve starts from SQP's point (when it has one), the
+      // unconstrained plan and the feasible point, the later ones from the
+      // last point.
       std::vector<std::vector<double>> s = {x};
-      if (outer == 0) s = {x_free, x_feasible};
+      if (outer == 0) {
+        s = {x_free, x_feasible};
+        if (!x_sqp.empty()) s.insert(s.begin(), x_sqp);
+      }
       MinimizeResult mr = minimize(L, s, lower, upper, o, cancel);
       used += mr.evaluations;
       starts += mr.starts;
@@ -387,7 +714,7 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
   out.local_solves = local_solves;
   out.escapes = free.escapes;
   out.curvature = Curvature::kNotChecked;
-  out.algorithm = options.solver.algorithm;
+  out.algorithm = found_by;
   out.projected_gradient_norm = lagrangian_pg;
   out.gradient_tolerance = tolerance;
   out.outer_iterations = outer;

@@ -50,6 +50,9 @@ endforeach()
 
 # The strategy test runs the planning-quality benchmark's problems.
 target_include_directories(efeplan-test-planner-strategy PRIVATE ${PROJECT_SOURCE_DIR}/bench/plan_quality)
+# ... and the keep-out test its keep-out problems, whose reference calls NLopt.
+target_include_directories(efeplan-test-planner-keep_out PRIVATE ${PROJECT_SOURCE_DIR}/bench/plan_quality)
+target_link_libraries(efeplan-test-planner-keep_out PRIVATE NLopt::nlopt_cxx)
 
 # The paper's Monte Carlo claim (Section 5): slow, but still run by default.
 add_executable(efeplan-test-planner-paper-claim paper_claim_test.cpp)

@@ -3,7 +3,8 @@
 // differences, the constraint Jacobian of a control sequence against finite
 // differences and against Monte Carlo of the predicted Gaussians, and the
 // constrained planner (feasible, infeasible, disks on the start, overlapping
-// and several disks, probabilities near 0 and 1).
+// and several disks, probabilities near 0 and 1, and seeded random problems
+// against a reference that calls NLopt's constrained solvers directly).
 #include "test_support.hpp"
 
 #include <Eigen/Cholesky>
@@ -12,6 +13,7 @@
 #include "efeplan/keep_out.hpp"
 #include "efeplan/planner.hpp"
 #include "efeplan/presets.hpp"
+#include "keep_out.hpp"  // bench/plan_quality
 
 namespace {
 
@@ -484,12 +486,79 @@ TEST(KeepOutPlan, TheBudgetIsAHardLimitAndTheStatusSaysSo) {
   Robot s;
   KeepOut ko;
   ko.disks = {Disk{Vec2(0, 0), 0.3}};
-  PlanOptions o = options_with(s.sc, ko);
-  o.solver.max_evaluations = 150;
-  PlanResult pr;
-  ASSERT_TRUE(efeplan::plan(s.sc.model, s.sc.initial_belief, s.sc.goal, s.agent.objective, o, pr).ok());
-  EXPECT_LE(pr.evaluations, 150 + 2);
-  EXPECT_NE(pr.solver_status, SolverStatus::kConverged);
+  bool some_cut = false, some_converged = false;
+  for (int budget : {10, 20, 40, 80, 150, 300, 2000}) {
+    PlanOptions o = options_with(s.sc, ko);
+    o.solver.max_evaluations = budget;
+    o.solver.time_limit_ms = 0;
+    PlanResult pr;
+    ASSERT_TRUE(efeplan::plan(s.sc.model, s.sc.initial_belief, s.sc.goal, s.agent.objective, o, pr).ok());
+    EXPECT_LE(pr.evaluations, budget + 2) << budget;
+    if (pr.solver_status == SolverStatus::kConverged) {
+      // Converged means the KKT test held: the bounds kept, the Lagrangian's
+      // projected gradient within its tolerance.
+      some_converged = true;
+      EXPECT_TRUE(pr.keep_out.satisfied) << budget;
+      EXPECT_LE(largest_bound(s, ko, flat(pr.controls), o.horizon), ko.max_probability) << budget;
+      EXPECT_LE(pr.projected_gradient_norm, pr.gradient_tolerance) << budget;
+    } else {
+      // No clock: what stops it short is the evaluation budget, and the
+      // status names it.
+      some_cut = true;
+      EXPECT_EQ(pr.solver_status, SolverStatus::kMaxEvaluations)
+          << budget << ": " << efeplan::solver_status_name(pr.solver_status) << " " << pr.solver_message;
+    }
+    std::cout << "[keep_out plan] budget " << budget << ": " << efeplan::solver_status_name(pr.solver_status)
+              << ", " << pr.evaluations << " evaluations\n";
+  }
+  EXPECT_TRUE(some_cut);
+  EXPECT_TRUE(some_converged);
+}
+
+// The short keep-out planning-quality benchmark (efeplan-plan-quality
+// --keep-out --problems 40): on the first 40 seeded problems every answer
+// that is not `infeasible` keeps its bounds, no problem the reference solves
+// is answered `infeasible`, and the default plan is within 1e-6 of the
+// reference as often as when the solver was designed (20 of the 23 that both
+// solve; the augmented Lagrangian alone managed 13), with no larger gap.
+TEST(KeepOutPlan, QualityOnSeededProblemsDoesNotRegress) {
+  constexpr int kWithin = 20;
+  constexpr double kWorstGap = 0.135;
+  int compared = 0, within = 0;
+  double worst = 0;
+  for (int k = 0; k < 40; ++k) {
+    const auto p = efeplan::quality::make_keep_out_problem(1, k);
+    efeplan::SolverOptions solver;
+    solver.time_limit_ms = 0;
+    const auto d = efeplan::quality::solve_keep_out(p, solver);
+    ASSERT_TRUE(d.ok) << k;
+    const auto r = efeplan::quality::keep_out_reference(p);
+    const bool infeasible = d.plan.solver_status == SolverStatus::kInfeasible;
+    if (!infeasible) {
+      KeepOutEvaluator kev(p.base.model.dynamics, p.base.belief, p.keep_out, p.base.horizon);
+      const std::vector<double> u = flat(d.plan.controls);
+      std::vector<double> g(static_cast<size_t>(kev.num_constraints()));
+      ASSERT_TRUE(kev.evaluate(u.data(), g.data()).ok());
+      EXPECT_LE(*std::max_element(g.begin(), g.end()), 0.0) << "#" << k << " " << p.label;
+    }
+    if (!r.ok) continue;
+    EXPECT_FALSE(infeasible) << "#" << k << " " << p.label << ": the reference found a feasible plan";
+    if (infeasible) continue;
+    ++compared;
+    const double gap = efeplan::quality::relative_gap(d.efe, r.efe);
+    if (gap <= 1e-6) {
+      ++within;
+    } else {
+      std::cout << "[keep_out quality] #" << k << " " << p.label << ": " << d.efe << " vs " << r.efe
+                << " (gap " << gap << ")\n";
+    }
+    worst = std::max(worst, gap);
+  }
+  std::cout << "[keep_out quality] within 1e-6 of the reference: " << within << " of " << compared
+            << ", worst gap " << worst << "\n";
+  EXPECT_EQ(compared, 23);
+  EXPECT_GE(within, kWithin);
+  EXPECT_LE(worst, kWorstGap);
 }
 
 TEST(KeepOut, InvalidKeepOutIsRejected) {
