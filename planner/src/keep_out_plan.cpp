@@ -6,9 +6,9 @@
 //     constraints it is the constrained optimum too (the constrained minimum
 //     is never below the unconstrained one) and is returned as it is, unless
 //     its half of the budget cut it short.
-//  2. Feasibility: the strategy of minimize() on V(u) = sum_i max(0, c_i)^2,
-//     c_i = g_i + margin, from the unconstrained plan, the caller's start and
-//     the default starts. It needs no EFE evaluation (microseconds). When no
+//  2. Feasibility: the `auto` strategy of minimize() (under `single` too) on
+//     V(u) = sum_i max(0, c_i)^2, c_i = g_i + margin, from the unconstrained
+//     plan, the caller's start and the default starts. It needs no EFE evaluation (microseconds). When no
 //     start reaches V = 0, the answer is `infeasible` with the plan of the
 //     smallest V: the least-violating plan.
 //  3. SQP: NLopt's SLSQP on the EFE under c_i <= 0 and the control box, with
@@ -436,10 +436,13 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
   bool have_feasible = false;
   std::vector<double> x_feasible;
 
-  // 2. Feasibility.
+  // 2. Feasibility, from every start also under `single`: its evaluations
+  // are of the constraints only (microseconds), and a start that misses the
+  // feasible set would make the answer `infeasible`.
   {
     FeasibilityObjective v(kev);
     SolverOptions o = options.solver;
+    o.strategy = Strategy::kAuto;
     o.second_order = false;
     if (!budget(o)) {
       status = out_of_budget();

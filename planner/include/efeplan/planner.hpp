@@ -51,7 +51,7 @@ struct PlanResult {
   // largest over the disks), whether they hold, and the largest multiplier.
   bool constrained = false;
   KeepOutReport keep_out;
-  int outer_iterations = 0;   // augmented-Lagrangian updates
+  int outer_iterations = 0;   // augmented-Lagrangian updates (0 when SQP's point is returned)
   double max_multiplier = 0;  // the largest Lagrange multiplier estimate
   [[nodiscard]] bool converged() const { return solver_status == SolverStatus::kConverged; }
 };
@@ -63,8 +63,9 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
             const Objective& objective, const PlanOptions& options, PlanResult& out,
             const std::atomic<bool>* cancel = nullptr);
 
-// The constrained planner (keep_out_plan.cpp): an augmented Lagrangian
-// around the strategy of minimize(). plan() calls it when there are disks.
+// The constrained planner (keep_out_plan.cpp): SQP under the constraints,
+// an augmented Lagrangian around the strategy of minimize() where SQP stops
+// short. plan() calls it when there are disks.
 Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goal,
                      const Objective& objective, const PlanOptions& options, PlanResult& out,
                      const std::atomic<bool>* cancel = nullptr);
