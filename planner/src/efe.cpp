@@ -199,10 +199,11 @@ Status StepCost::terms(const StateVec& m, const CovarianceContext& ctx, double& 
     }
     // d risk = tr(W dSigma) + (S*^-1 e)^T dmu,  W = (S*^-1 - Sigma^-1) / 2
     // d ambiguity = (1/2) tr(C^-1 dC)
-    const ObsMat Sinv = lsig.solve(ObsMat::Identity(dy_, dy_));
+    ObsMat Sinv;
+    inverse_from_llt(lsig, Sinv);
     const ObsMat W = 0.5 * (goal_prec_ - Sinv);
     ObsMat Cinv;
-    if (objective_.ambiguity) Cinv = lc.solve(ObsMat::Identity(dy_, dy_));
+    if (objective_.ambiguity) inverse_from_llt(lc, Cinv);
     grad_m->setZero(dx_);
     for (int k = 0; k < model_.sensor.num_reads(); ++k) {
       const auto sk = static_cast<size_t>(k);

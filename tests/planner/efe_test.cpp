@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "efeplan/efe.hpp"
+#include "efeplan/linalg.hpp"
 
 namespace efeplan_test {
 namespace {
@@ -75,6 +76,33 @@ std::vector<NamedObjective> objectives(bool wrap, double eta) {
   u->ut.sqrt = efeplan::UtParams::Sqrt::kCholesky;
   out.push_back({"EFEU a=0.5 chol", *u});
   return out;
+}
+
+// The inverse the EFE gradient takes of its observation covariances, from
+// their Cholesky factors, against a solve by full-pivoting LU on SPD
+// matrices of every size up to the largest (16), some badly conditioned.
+TEST(Efe, InverseFromCholeskyMatchesAnLuSolve) {
+  TestRng rng(5);
+  for (int n = 1; n <= 16; ++n) {
+    for (int rep = 0; rep < 20; ++rep) {
+      Eigen::MatrixXd A(n, n);
+      for (int i = 0; i < n; ++i) {
+        for (int j = 0; j < n; ++j) A(i, j) = rng.normal();
+      }
+      const double spread = rep < 10 ? 1.0 : 1e-4;  // condition numbers up to ~1e8
+      efeplan::ObsMat M = A * A.transpose() + spread * Eigen::MatrixXd::Identity(n, n);
+      Eigen::LLT<efeplan::ObsMat> llt(n);
+      ASSERT_TRUE(efeplan::checked_llt(M, llt));
+      efeplan::ObsMat inv;
+      efeplan::inverse_from_llt(llt, inv);
+      const Eigen::MatrixXd ref = Eigen::MatrixXd(M).fullPivLu().inverse();
+      const double cond = Eigen::MatrixXd(M).norm() * ref.norm();
+      EXPECT_LE((Eigen::MatrixXd(inv) - ref).norm(), 1e-13 * cond * ref.norm()) << n << " " << rep;
+      EXPECT_EQ(Eigen::MatrixXd(inv), Eigen::MatrixXd(inv).transpose());
+      EXPECT_LE((Eigen::MatrixXd(M) * Eigen::MatrixXd(inv) - Eigen::MatrixXd::Identity(n, n)).norm(),
+                1e-13 * cond);
+    }
+  }
 }
 
 TEST(Efe, AgentObjectivesByName) {

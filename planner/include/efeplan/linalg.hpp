@@ -63,6 +63,36 @@ bool checked_llt(const Mat& m, Llt& llt) {
   return true;
 }
 
+// M^-1 from the Cholesky factor L of an SPD matrix M = L L^T, as
+// L^-T L^-1 by plain loops: L^-1 by forward substitution, then the product,
+// n^3 / 2 multiplications and no blocking, which for the small matrices of
+// a planning step (observation covariances, 2 x 2 for range and bearing) is
+// several times faster than llt.solve(Identity) and allocates nothing for a
+// fixed-maximum-size Mat. The result is symmetric by construction.
+template <typename Llt, typename Mat>
+void inverse_from_llt(const Llt& llt, Mat& inv) {
+  const auto& L = llt.matrixLLT();  // the lower triangle holds L
+  const Eigen::Index n = L.rows();
+  Mat li(n, n);  // L^-1, lower triangular
+  for (Eigen::Index j = 0; j < n; ++j) {
+    li(j, j) = 1.0 / L(j, j);
+    for (Eigen::Index i = j + 1; i < n; ++i) {
+      double s = 0.0;
+      for (Eigen::Index k = j; k < i; ++k) s += L(i, k) * li(k, j);
+      li(i, j) = -s / L(i, i);
+    }
+  }
+  inv.resize(n, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (Eigen::Index j = 0; j <= i; ++j) {
+      double s = 0.0;
+      for (Eigen::Index k = i; k < n; ++k) s += li(k, i) * li(k, j);
+      inv(i, j) = s;
+      inv(j, i) = s;
+    }
+  }
+}
+
 // Symmetric and positive definite (by a checked Cholesky factor).
 template <typename Mat>
 bool is_spd(const Mat& m, double rel = 1e-9) {
