@@ -320,6 +320,83 @@ SqliteStore::SqliteStore(std::filesystem::path path, Options options)
   }
   migrate();
   enable_incremental_vacuum();
+  if (options_.checkpoint_pages > 0) {
+    // The commit only writes its pages to the -wal; copying them into the
+    // file (and the fsyncs that go with it) is the checkpoint thread's job.
+    checkpointer_conn_ = open_connection(false);
+    sqlite3_wal_hook(writer_->db(), &SqliteStore::on_commit, this);
+    checkpointer_ = std::thread([this] { checkpoint_loop(); });
+  }
+}
+
+int SqliteStore::on_commit(void* self, sqlite3* db, const char* /*name*/, int wal_pages) {
+  auto* store = static_cast<SqliteStore*>(self);
+  const int mark = store->options_.checkpoint_pages;
+  // The thread's checkpoint copies the pages the -wal had when it began;
+  // commits go on meanwhile, and the -wal restarts from its beginning only
+  // after a checkpoint that left nothing behind. So the first commit after
+  // each of the thread's checkpoints copies the few pages added meanwhile
+  // itself, with no other writer in the way. The same when the thread fell
+  // behind (a machine too busy to schedule it), as SQLite's automatic
+  // checkpoint would. Not while the thread is checkpointing.
+  if (store->catch_up_.load() || wal_pages >= 8 * mark) {
+    std::unique_lock lock(store->checkpoint_mutex_, std::try_to_lock);
+    if (lock.owns_lock()) {
+      store->catch_up_ = false;
+      if (sqlite3_wal_checkpoint_v2(db, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr) ==
+          SQLITE_OK) {
+        ++store->inline_checkpoints_;
+      }
+      return SQLITE_OK;  // a failed checkpoint leaves the commit committed
+    }
+  }
+  if (wal_pages >= mark) {
+    {
+      std::lock_guard lock(store->wake_mutex_);
+      store->checkpoint_wanted_ = true;
+    }
+    store->wake_cv_.notify_one();
+  }
+  return SQLITE_OK;
+}
+
+void SqliteStore::checkpoint_loop() {
+  std::unique_lock lock(wake_mutex_);
+  for (;;) {
+    wake_cv_.wait(lock, [this] { return checkpoint_wanted_ || checkpoint_stop_; });
+    if (checkpoint_stop_) return;
+    lock.unlock();
+    {
+      std::lock_guard ck(checkpoint_mutex_);
+      // PASSIVE: copies what no reader still needs, never waits for a lock;
+      // busy (another process checkpointing) or a full disk leave the pages
+      // in the -wal, where they are as durable, for the next attempt.
+      if (sqlite3_wal_checkpoint_v2(checkpointer_conn_->db(), nullptr,
+                                    SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr) == SQLITE_OK) {
+        ++checkpoints_;
+      }
+    }
+    lock.lock();
+    // The commits made meanwhile asked again: the next commit's catch-up
+    // (on_commit) takes their pages.
+    checkpoint_wanted_ = false;
+    catch_up_ = true;
+  }
+}
+
+void SqliteStore::stop_checkpointer() {
+  if (!checkpointer_.joinable()) return;
+  {
+    std::lock_guard lock(wake_mutex_);
+    checkpoint_stop_ = true;
+  }
+  wake_cv_.notify_one();
+  checkpointer_.join();
+  {
+    std::lock_guard lock(write_mutex_);
+    sqlite3_wal_hook(writer_->db(), nullptr, nullptr);
+  }
+  checkpointer_conn_.reset();
 }
 
 void SqliteStore::enable_incremental_vacuum() {
@@ -344,6 +421,7 @@ void SqliteStore::enable_incremental_vacuum() {
 }
 
 void SqliteStore::checkpoint_truncate() {
+  std::lock_guard ck(checkpoint_mutex_);  // not busy because of the thread
   try {
     writer_->exec("PRAGMA wal_checkpoint(TRUNCATE)");
   } catch (const StoreError& e) {
@@ -418,6 +496,7 @@ auto SqliteStore::write(Write kind, Body&& body) {
 }
 
 SqliteStore::~SqliteStore() {
+  stop_checkpointer();
   std::lock_guard lock(write_mutex_);
   std::lock_guard pool(pool_mutex_);
   readers_.clear();

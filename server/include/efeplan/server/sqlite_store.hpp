@@ -10,6 +10,15 @@
 //   that trade buys an fsync per trial.
 // - Every write runs in BEGIN IMMEDIATE ... COMMIT: a trial row and the
 //   progress counter change together or not at all.
+// - Checkpoints (copying the -wal into the file, with its fsyncs) run on a
+//   thread of their own (PRAGMA wal_checkpoint(PASSIVE) on its own
+//   connection) once the -wal holds Options::checkpoint_pages pages, not in
+//   the commit that crosses the mark: a commit writes its pages to the -wal
+//   and returns. The -wal stays bounded: it restarts from its beginning at
+//   the first write after a complete checkpoint: the thread's checkpoint
+//   copies the pages the -wal had when it began, and the next commit copies
+//   the few that came meanwhile (and checkpoints itself when it finds 8
+//   times the mark: the thread fell behind).
 // - busy_timeout so a second process (a test opening the file, the sqlite3
 //   shell) waits instead of failing at once.
 // - temp_store = MEMORY: SQLite's temporary files (sorts, statement
@@ -29,6 +38,7 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -36,9 +46,12 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "efeplan/server/store.hpp"
+
+struct sqlite3;
 
 namespace efeplan::server {
 
@@ -53,6 +66,9 @@ class SqliteStore final : public Store {
     // Size of <db>-reserve, the space kept back for status changes when the
     // disk fills up; 0: no reserve file.
     std::uintmax_t reserve_bytes = 256 * 1024;
+    // -wal pages that wake the checkpoint thread (see above); 0: no thread,
+    // SQLite's automatic checkpoint inside the commit (at 1000 pages).
+    int checkpoint_pages = 1000;
   };
 
   // Opens (creating the file and its folder) and migrates the schema.
@@ -112,6 +128,10 @@ class SqliteStore final : public Store {
   [[nodiscard]] std::string integrity_check() const;
   [[nodiscard]] int schema_version() const override;
   [[nodiscard]] std::string journal_mode() const;
+  // Checkpoints done by the checkpoint thread, and by commits that found the
+  // -wal at 8 times Options::checkpoint_pages.
+  [[nodiscard]] int64_t background_checkpoints() const { return checkpoints_.load(); }
+  [[nodiscard]] int64_t inline_checkpoints() const { return inline_checkpoints_.load(); }
 
   bool set_cancelled_summary(const std::string& id, const std::string& summary) override;
   [[nodiscard]] std::string describe() const override { return "sqlite " + path_.string(); }
@@ -159,6 +179,10 @@ class SqliteStore final : public Store {
   // the full-disk rules above.
   template <typename Body>
   auto write(Write kind, Body&& body);
+  // The writer's commit hook (sqlite3_wal_hook): wakes the checkpoint thread.
+  static int on_commit(void* self, sqlite3* db, const char* name, int wal_pages);
+  void checkpoint_loop();
+  void stop_checkpointer();
   // Allocates the reserve file; false when the disk cannot hold it.
   bool take_reserve();
   // Gives the reserve's space back; false when there was none to give.
@@ -173,6 +197,18 @@ class SqliteStore final : public Store {
   std::unique_ptr<Connection> writer_;
   mutable std::mutex pool_mutex_;
   mutable std::vector<std::unique_ptr<Connection>> readers_;
+  // The checkpoint thread and its connection; checkpoint_mutex_ is held by
+  // whoever checkpoints (the thread, a commit, checkpoint_truncate).
+  std::unique_ptr<Connection> checkpointer_conn_;
+  std::thread checkpointer_;
+  std::mutex checkpoint_mutex_;
+  std::mutex wake_mutex_;
+  std::condition_variable wake_cv_;
+  bool checkpoint_wanted_ = false;  // guarded by wake_mutex_
+  bool checkpoint_stop_ = false;    // guarded by wake_mutex_
+  std::atomic<bool> catch_up_{false};  // the thread's last checkpoint was incomplete
+  std::atomic<int64_t> checkpoints_{0};
+  std::atomic<int64_t> inline_checkpoints_{0};
 };
 
 }  // namespace efeplan::server
