@@ -30,6 +30,9 @@ using Clock = std::chrono::steady_clock;
 // How long a connection answered for the last time may keep sending.
 constexpr std::chrono::milliseconds kLinger{2000};
 
+// Response bytes a worker gathers before its first send (Connection::write).
+constexpr std::size_t kCorkBytes = 64 * 1024;
+
 // The connection a worker thread is serving (for write_access_line).
 thread_local FrontDoor::Connection* t_serving = nullptr;
 
@@ -146,6 +149,27 @@ ssize_t FrontDoor::Connection::read(char* dst, std::size_t size) {
 
 ssize_t FrontDoor::Connection::write(const char* data, std::size_t size) {
   response_bytes += size;
+  if (corked) {
+    // A handler's head and body go out in one send (one segment, one
+    // wake-up of the client) unless together they are large.
+    if (out.size() - out_pos + size <= kCorkBytes) {
+      out.append(data, size);
+      return static_cast<ssize_t>(size);
+    }
+    corked = false;
+    while (out_pos < out.size()) {  // what was gathered, first
+      const ssize_t n = ::send(fd, out.data() + out_pos, out.size() - out_pos,
+                               MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n > 0) {
+        out_pos += static_cast<std::size_t>(n);
+        sent_bytes += static_cast<std::size_t>(n);
+        continue;
+      }
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
+      return -1;  // the client is gone
+    }
+  }
   std::size_t done = 0;
   if (out_pos == out.size()) {  // nothing kept: try the socket
     while (done < size) {
@@ -382,7 +406,8 @@ void FrontDoor::read_available(Connection& c) const {
   }
 }
 
-std::unique_ptr<FrontDoor::Connection> FrontDoor::advance(std::unique_ptr<Connection> c) {
+std::unique_ptr<FrontDoor::Connection> FrontDoor::advance(std::unique_ptr<Connection> c,
+                                                          bool hold) {
   for (;;) {
     switch (c->state) {
       case State::kIdle:
@@ -471,6 +496,7 @@ std::unique_ptr<FrontDoor::Connection> FrontDoor::advance(std::unique_ptr<Connec
         c->request = canonical_request(c->head, c->path, c->body);
         c->body.clear();
         c->request_pos = 0;
+        if (hold) return c;
         c = dispatch(std::move(c));
         if (!c) return nullptr;
         break;  // refused and kept: the next pipelined request
@@ -546,10 +572,12 @@ void FrontDoor::worker_loop() {
     {
       std::unique_lock lock(ready_mutex_);
       stop_now = workers_stop_;
+      ++idle_workers_;
       ready_cv_.wait(lock, [this] {
         return !light_.empty() || (!compute_.empty() && compute_running_ < options_.max_inflight) ||
                (workers_stop_ && light_.empty() && compute_.empty());
       });
+      --idle_workers_;
       if (!light_.empty()) {
         c = std::move(light_.front());
         light_.pop_front();
@@ -582,44 +610,119 @@ void FrontDoor::worker_loop() {
       to_reactor(std::move(c));
       continue;
     }
-    const bool compute = c->compute;
-    c->state = State::kServing;
-    const bool last = c->served + 1 >= options_.keep_alive_max || stop_now || c->eof;
-    bool closed = false;
-    bool ok = false;
-    t_serving = c.get();
-    try {
-      ok = serve_(*c, last, closed);
-    } catch (...) {
-      ok = false;  // cpp-httplib's own handler catches a route's exceptions
-    }
-    t_serving = nullptr;
-    if (compute) {
-      // The handler is done: its slot is free, whether or not the client
-      // ever reads the response.
-      {
-        std::lock_guard lock(ready_mutex_);
-        --compute_running_;
-        estimate_.completed(Clock::now());
-      }
-      ready_cv_.notify_one();
-    }
-    c->request.clear();
-    c->close_after = closed || last || !ok;
-    if (c->out_pos < c->out.size()) {
-      c->state = State::kWriting;
-      c->deadline = Clock::now() + options_.request_timeout;
-      to_reactor(std::move(c));
-      continue;
-    }
-    if (!c->access_line.empty()) write_log(c->access_line);
-    c->access_line.clear();
-    if (!ok) {
-      close_connection(std::move(c));
-      continue;
-    }
-    to_reactor(std::move(c));  // response_done() on the reactor
+    while (c) c = serve_on_worker(std::move(c), stop_now);
   }
+}
+
+std::unique_ptr<FrontDoor::Connection> FrontDoor::serve_on_worker(std::unique_ptr<Connection> c,
+                                                                   bool stop_now) {
+  const bool compute = c->compute;
+  c->state = State::kServing;
+  const bool last = c->served + 1 >= options_.keep_alive_max || stop_now || c->eof;
+  bool closed = false;
+  bool ok = false;
+  t_serving = c.get();
+  c->corked = true;
+  try {
+    ok = serve_(*c, last, closed);
+  } catch (...) {
+    ok = false;  // cpp-httplib's own handler catches a route's exceptions
+  }
+  c->corked = false;
+  t_serving = nullptr;
+  // The response's gathered bytes; what the socket does not take now, the
+  // reactor writes.
+  if (c->out_pos < c->out.size() && flush(*c) && c->eof) ok = false;
+  if (compute) {
+    // The handler is done: its slot is free, whether or not the client
+    // ever reads the response.
+    bool waiting = false;
+    {
+      std::lock_guard lock(ready_mutex_);
+      --compute_running_;
+      estimate_.completed(Clock::now());
+      waiting = !compute_.empty();
+    }
+    if (waiting) ready_cv_.notify_one();  // the slot's next request
+  }
+  c->request.clear();
+  c->close_after = closed || last || !ok;
+  if (c->out_pos < c->out.size()) {
+    c->state = State::kWriting;
+    c->deadline = Clock::now() + options_.request_timeout;
+    to_reactor(std::move(c));
+    return nullptr;
+  }
+  if (!c->access_line.empty()) write_log(c->access_line);
+  c->access_line.clear();
+  if (!ok) {
+    close_connection(std::move(c));
+    return nullptr;
+  }
+  if (!c->close_after && options_.keep_serving.count() > 0) return keep_next(std::move(c));
+  to_reactor(std::move(c));  // response_done() on the reactor
+  return nullptr;
+}
+
+std::unique_ptr<FrontDoor::Connection> FrontDoor::keep_next(std::unique_ptr<Connection> c) {
+  // The response is written whole (what response_done() does on the reactor).
+  c->out.clear();
+  if (c->out.capacity() > kCorkBytes) c->out.shrink_to_fit();
+  c->out_pos = 0;
+  reset_for_next(*c);
+  {
+    // Only while another worker is idle: the queue never waits for a worker
+    // that waits on one client.
+    std::lock_guard lock(ready_mutex_);
+    if (workers_stop_ || idle_workers_ < 1) {
+      c->state = State::kIdle;
+      to_reactor(std::move(c));
+      return nullptr;
+    }
+  }
+  if (c->in.empty()) {
+    pollfd p{c->fd, POLLIN | POLLRDHUP, 0};
+    const auto us = options_.keep_serving.count();
+    const timespec window{static_cast<time_t>(us / 1000000),
+                          static_cast<long>(us % 1000000) * 1000};
+    if (::ppoll(&p, 1, &window, nullptr) > 0) read_available(*c);  // EINTR: as a timeout
+  }
+  if (c->in.empty() && !c->eof) {  // nothing in time: the reactor waits for it
+    to_reactor(std::move(c));
+    return nullptr;
+  }
+  // The same state machine, head checks and refusals as on the reactor.
+  c = advance(std::move(c), true);
+  if (!c) return nullptr;  // closed
+  if (c->state != State::kQueued) {  // half a request, or refused and lingering
+    to_reactor(std::move(c));
+    return nullptr;
+  }
+  const auto now = Clock::now();
+  {
+    std::unique_lock lock(ready_mutex_);
+    if (workers_stop_) {
+      lock.unlock();
+      close_connection(std::move(c));
+      return nullptr;
+    }
+    // Served here only when the queue would hand it to a worker at once.
+    const bool now_ok = !c->compute || (compute_.empty() &&
+                                        compute_running_ < options_.max_inflight &&
+                                        !admission_.refusing());
+    if (now_ok) {
+      c->queued_at = now;
+      if (c->compute) {
+        admission_.on_dequeue(DelayAdmission::Duration::zero(), now);
+        ++compute_running_;
+      }
+      return c;
+    }
+  }
+  // It must wait (or be refused): the reactor's way.
+  c = dispatch(std::move(c));
+  if (c) to_reactor(std::move(c));
+  return nullptr;
 }
 
 bool FrontDoor::flush(Connection& c) {

@@ -37,6 +37,15 @@
 //  - kWriting: the reactor writes the rest of the response within
 //    --request-timeout-ms; a response cut off there is logged as cut off and
 //    counted (efeplan_http_responses_cut_off_total).
+//  - Keeping a connection: a worker that has written a whole response on a
+//    kept-alive connection waits up to FrontDoorOptions::keep_serving (1 ms) for that
+//    client's next request while another worker is idle, reads it with the
+//    same state machine (kIdle -> kQueued, the same head checks and
+//    refusals), and serves it itself when it is admitted at once (a compute
+//    request only while none waits and a slot is free); anything else (no
+//    request in time, half a request, a refusal, a request that must wait)
+//    goes to the reactor or the queue as above. This saves a back-to-back
+//    client the two thread hand-offs of a round trip.
 //  - kLinger: after a response that ends the connection, the reactor reads
 //    and drops what the client still sends for a short while, so that the
 //    client reads the response instead of a reset.
@@ -78,6 +87,10 @@ struct FrontDoorOptions {
   std::chrono::milliseconds request_timeout{30000};  // body reads, response writes
   std::chrono::milliseconds keep_alive_timeout{5000};  // idle between requests
   int keep_alive_max = 100;  // requests per connection
+  // How long a worker waits for a kept-alive client's next request (see
+  // "Keeping a connection" above); 0: every connection goes back to the
+  // reactor after each response.
+  std::chrono::microseconds keep_serving{1000};
   std::size_t max_body = 1 << 20;
   std::size_t max_head = 64 * 1024;  // request line and headers
   HeaderPolicy policy;               // Host, Origin, API key (max_body is set from above)
@@ -157,6 +170,7 @@ class FrontDoor {
     std::chrono::steady_clock::time_point queued_at;
     std::string access_line;   // the access-log line, written when the response is
     std::string route;         // the route label of the current request
+    bool corked = false;       // while serving: small writes are gathered in `out`
 
     // Stream operations for cpp-httplib: reads come from `request` only;
     // writes never block (what the socket does not take is kept in `out`).
@@ -174,7 +188,17 @@ class FrontDoor {
   void read_available(Connection& c) const;
   // Moves a connection through kIdle / kHead / kBody / kChunked as far as
   // its bytes allow; returns it when it stays with the reactor.
-  std::unique_ptr<Connection> advance(std::unique_ptr<Connection> c);
+  // With `hold`, a complete request is returned in kQueued instead of
+  // dispatched.
+  std::unique_ptr<Connection> advance(std::unique_ptr<Connection> c, bool hold = false);
+  // Serves one complete request (kQueued, its compute slot taken when it is
+  // compute) on this worker; returns the connection when its next request
+  // is complete and admitted to be served here too (keep_next()).
+  std::unique_ptr<Connection> serve_on_worker(std::unique_ptr<Connection> c, bool stop_now);
+  // After a whole response on a kept-alive connection: waits up to
+  // keep_serving for the next request; returns it in kQueued when this
+  // worker serves it, else hands the connection on (null).
+  std::unique_ptr<Connection> keep_next(std::unique_ptr<Connection> c);
   // Hands a complete request to the workers, or refuses it for overload
   // (503 + Retry-After; the connection stays open and is returned).
   std::unique_ptr<Connection> dispatch(std::unique_ptr<Connection> c);
@@ -216,6 +240,7 @@ class FrontDoor {
   std::deque<std::unique_ptr<Connection>> light_;
   std::deque<std::unique_ptr<Connection>> compute_;
   int compute_running_ = 0;
+  int idle_workers_ = 0;  // waiting for a request
   bool workers_stop_ = false;
   DelayAdmission admission_;
   WaitEstimate estimate_;
