@@ -544,5 +544,103 @@ TEST(FrontDoor, PipelinedRequestsAndExpectContinue) {
   }
 }
 
+// A worker that has written a whole response waits a moment for the same
+// client's next request and serves it itself (front_door.hpp, "Keeping a
+// connection"). Whatever arrives then goes through the same checks as on
+// the reactor: back-to-back requests are answered in order, a wrong key
+// right after a response is 401 and closes, half a head after a pause far
+// longer than the wait is finished by the reactor, one byte of a head and
+// then nothing is cut off at the head timeout without holding a thread, and
+// a compute request behind a light one waits for the compute slot (here:
+// refused, as the queue is full) instead of slipping past it.
+TEST(FrontDoor, KeptConnectionsAreServedBackToBackUnderTheSameRules) {
+  TempDir dir;
+  const std::string key = "k3pt-c0nnecti0ns-key-0123456789";
+  ServerProcess server(dir.path(), {"--threads", "3", "--max-inflight", "1", "--max-queued", "0",
+                                    "--header-timeout-ms", "1000", "--api-key", key,
+                                    "--no-access-log"});
+  server.start();
+  const std::string auth = "Authorization: Bearer " + key + "\r\n";
+  const std::string plan = plan_request().dump();
+  const std::string healthz = "GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n";
+  {
+    Raw c(server.port());
+    for (int i = 0; i < 90; ++i) {  // within --keep-alive-max (100)
+      ASSERT_TRUE(c.send(i % 2 == 0 ? post("/v1/plan", plan, auth) : healthz)) << i;
+      const RawResponse r = c.response(std::chrono::milliseconds(10000));
+      ASSERT_EQ(r.status, 200) << i << "\n" << r.head << r.body;
+      EXPECT_NE(r.body.find(i % 2 == 0 ? "\"controls\"" : "\"ok\""), std::string::npos) << i;
+    }
+    // At once after a response: a wrong key.
+    ASSERT_TRUE(c.send(post("/v1/plan", plan, "Authorization: Bearer wrong\r\n")));
+    const RawResponse r = c.response(std::chrono::milliseconds(10000));
+    EXPECT_EQ(r.status, 401) << r.head << r.body;
+    EXPECT_TRUE(c.closed_by_server(std::chrono::milliseconds(5000)));
+  }
+  {
+    // Half a head, a pause 100 times the worker's wait, the rest.
+    Raw c(server.port());
+    ASSERT_TRUE(c.send(healthz));
+    ASSERT_EQ(c.response().status, 200);
+    const std::string next = post("/v1/plan", plan, auth);
+    ASSERT_TRUE(c.send(next.substr(0, 40)));
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    ASSERT_TRUE(c.send(next.substr(40)));
+    const RawResponse r = c.response(std::chrono::milliseconds(10000));
+    EXPECT_EQ(r.status, 200) << r.head << r.body;
+    EXPECT_NE(r.body.find("\"controls\""), std::string::npos);
+  }
+  {
+    // One byte of the next head on three connections (as many as threads),
+    // then nothing: /healthz stays prompt, each gets 408 and is closed.
+    std::vector<std::unique_ptr<Raw>> stalled;
+    for (int i = 0; i < 3; ++i) {
+      auto c = std::make_unique<Raw>(server.port());
+      ASSERT_TRUE(c->send(healthz));
+      ASSERT_EQ(c->response().status, 200);
+      ASSERT_TRUE(c->send("P"));
+      stalled.push_back(std::move(c));
+    }
+    int failures = 0;
+    const double worst = worst_healthz_ms(server.port(), 10, &failures);
+    std::printf("[front door] /healthz worst of 10 with 3 kept connections stalled in a head: "
+                "%.2f ms\n", worst);
+    EXPECT_EQ(failures, 0);
+    EXPECT_LT(worst, 500.0);
+    for (auto& c : stalled) {
+      const RawResponse r = c->response(std::chrono::milliseconds(5000));
+      EXPECT_EQ(r.status, 408) << r.head;
+      EXPECT_TRUE(c->closed_by_server(std::chrono::milliseconds(3000)));
+    }
+  }
+  {
+    // The only compute slot taken by a landscape: a plan pipelined behind a
+    // /healthz on a kept connection is refused like any other.
+    json req = landscape_request();
+    req["x"]["n"] = 250;
+    req["y"]["n"] = 250;
+    const std::string big = req.dump();
+    auto busy = std::async(std::launch::async, [&] {
+      Raw b(server.port());
+      if (!b.send(post("/v1/landscape", big, auth))) return 0;
+      return b.response(std::chrono::milliseconds(60000)).status;
+    });
+    ASSERT_TRUE(eventually([&] {
+      auto m = server.client().Get("/metrics", {{"Authorization", "Bearer " + key}});
+      return m && m->body.find("efeplan_http_compute_executing 1") != std::string::npos;
+    }, std::chrono::milliseconds(10000)));
+    Raw c(server.port());
+    ASSERT_TRUE(c.send(healthz + post("/v1/plan", plan, auth)));
+    const auto rs = c.responses(2, std::chrono::milliseconds(10000));
+    if (busy.wait_for(std::chrono::seconds(0)) != std::future_status::ready) {
+      ASSERT_EQ(rs.size(), 2U);
+      EXPECT_EQ(rs[0].status, 200);
+      EXPECT_EQ(rs[1].status, 503) << rs[1].body;
+      EXPECT_EQ(error_code(rs[1]), "overloaded");
+    }
+    EXPECT_EQ(busy.get(), 200);
+  }
+}
+
 }  // namespace
 }  // namespace efeplan::test
