@@ -42,19 +42,27 @@ class ConnectionStream final : public httplib::Stream {
   bool is_writable() const override { return conn_.writable(); }
   ssize_t read(char* ptr, size_t size) override { return conn_.read(ptr, size); }
   ssize_t write(const char* ptr, size_t size) override { return conn_.write(ptr, size); }
+  // A connection's addresses do not change: looked up once (two system
+  // calls a request otherwise).
   void get_remote_ip_and_port(std::string& ip, int& port) const override {
-    sockaddr_storage addr{};
-    socklen_t len = sizeof addr;
-    if (::getpeername(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0) {
-      address_of(addr, ip, port);
+    if (conn_.peer_port < 0) {
+      sockaddr_storage addr{};
+      socklen_t len = sizeof addr;
+      if (::getpeername(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) return;
+      address_of(addr, conn_.peer_ip, conn_.peer_port);
     }
+    ip = conn_.peer_ip;
+    port = conn_.peer_port;
   }
   void get_local_ip_and_port(std::string& ip, int& port) const override {
-    sockaddr_storage addr{};
-    socklen_t len = sizeof addr;
-    if (::getsockname(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0) {
-      address_of(addr, ip, port);
+    if (conn_.local_port < 0) {
+      sockaddr_storage addr{};
+      socklen_t len = sizeof addr;
+      if (::getsockname(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) return;
+      address_of(addr, conn_.local_ip, conn_.local_port);
     }
+    ip = conn_.local_ip;
+    port = conn_.local_port;
   }
   socket_t socket() const override { return conn_.fd; }
 

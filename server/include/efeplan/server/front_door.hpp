@@ -171,6 +171,8 @@ class FrontDoor {
     std::string access_line;   // the access-log line, written when the response is
     std::string route;         // the route label of the current request
     bool corked = false;       // while serving: small writes are gathered in `out`
+    std::string peer_ip, local_ip;  // looked up at the first request (http.cpp)
+    int peer_port = -1, local_port = -1;
 
     // Stream operations for cpp-httplib: reads come from `request` only;
     // writes never block (what the socket does not take is kept in `out`).
