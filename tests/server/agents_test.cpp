@@ -406,6 +406,47 @@ TEST_F(Agents, KillNineAndRestartGoOnFromTheLastAcknowledgedStep) {
   EXPECT_EQ(reference.stop(SIGTERM), 0);
 }
 
+// Past many checkpoints (the store's checkpoint thread: 1,200 steps of about
+// 6 -wal pages each, the thread woken at 1,000 pages) the -wal stays
+// bounded, and kill -9 right after the last answer still gives the
+// identical belief and the stored answer for a retry.
+TEST_F(Agents, ManyCheckpointsKeepTheWalBoundedAndKillNineLosesNothing) {
+  start({"--keep-alive-max", "100000", "--no-access-log"});
+  fs::path wal = db_;
+  wal += "-wal";
+  std::string id, last_body;
+  json last_request;
+  std::uintmax_t largest = 0;
+  {
+    auto c = server_->client();
+    id = create(c, paper_agent_request());
+    for (int k = 1; k <= 1200; ++k) {
+      last_request = {{"index", k},
+                      {"observation", {1.0 + 0.001 * (k % 50), -1.2 + 0.002 * (k % 30)}}};
+      const Reply r = post(c, "/v1/agents/" + id + "/steps", last_request);
+      ASSERT_EQ(r.status, 200) << k << ": " << r.body;
+      last_body = r.body;
+      std::error_code ec;
+      largest = std::max(largest, fs::file_size(wal, ec));
+    }
+  }
+  std::printf("[agents] largest -wal over 1,200 steps: %ju bytes\n", largest);
+  // SQLite's own bound without the thread would be about 1,000 pages; the
+  // thread may trail by what its copy takes; far below 1,200 x 6 pages.
+  EXPECT_LE(largest, 3000u * (4096u + 24u));
+  server_->kill9();
+  server_->start();
+  auto c = server_->client();
+  const Reply agent = get(c, "/v1/agents/" + id);
+  ASSERT_EQ(agent.status, 200) << agent.body;
+  EXPECT_EQ(agent.j["index"], 1200);
+  EXPECT_EQ(agent.j["belief"], json::parse(last_body)["belief"]);
+  EXPECT_EQ(agent.j["steps_stored"], 1201);
+  const Reply retry = post(c, "/v1/agents/" + id + "/steps", last_request);
+  EXPECT_EQ(retry.status, 200);
+  EXPECT_EQ(retry.body, last_body);
+}
+
 // Two servers on one PostgreSQL database: an agent made on one is stepped on
 // both; racing steps with an index, one wins and the other gets 409 (the
 // conditional write, whichever server's copy is stale).
