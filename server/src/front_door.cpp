@@ -680,23 +680,35 @@ std::unique_ptr<FrontDoor::Connection> FrontDoor::keep_next(std::unique_ptr<Conn
       return nullptr;
     }
   }
-  if (c->in.empty()) {
+  // Within the window: wait for bytes, and read on while the request is
+  // incomplete (a client may send its head and its body in two segments).
+  const auto until = Clock::now() + options_.keep_serving;
+  for (;;) {
+    if (!c->in.empty() || c->eof) {
+      // The same state machine, head checks and refusals as on the reactor.
+      c = advance(std::move(c), true);
+      if (!c) return nullptr;  // closed
+      if (c->state == State::kQueued) break;
+      if (c->state == State::kLinger) {  // refused: the reactor lingers
+        to_reactor(std::move(c));
+        return nullptr;
+      }
+    }
+    // Nothing yet, or half a request (kIdle, kHead, kBody, kChunked).
+    const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(until - Clock::now());
     pollfd p{c->fd, POLLIN | POLLRDHUP, 0};
-    const auto us = options_.keep_serving.count();
-    const timespec window{static_cast<time_t>(us / 1000000),
-                          static_cast<long>(us % 1000000) * 1000};
-    if (::ppoll(&p, 1, &window, nullptr) > 0) read_available(*c);  // EINTR: as a timeout
-  }
-  if (c->in.empty() && !c->eof) {  // nothing in time: the reactor waits for it
-    to_reactor(std::move(c));
-    return nullptr;
-  }
-  // The same state machine, head checks and refusals as on the reactor.
-  c = advance(std::move(c), true);
-  if (!c) return nullptr;  // closed
-  if (c->state != State::kQueued) {  // half a request, or refused and lingering
-    to_reactor(std::move(c));
-    return nullptr;
+    const timespec window{static_cast<time_t>(left.count() / 1000000000),
+                          static_cast<long>(left.count() % 1000000000)};
+    if (left.count() <= 0 || ::ppoll(&p, 1, &window, nullptr) <= 0) {  // EINTR: as a timeout
+      to_reactor(std::move(c));  // the reactor reads the rest, with its deadlines
+      return nullptr;
+    }
+    const std::size_t before = c->in.size();
+    read_available(*c);
+    if (c->in.size() == before && !c->eof) {  // readable yet nothing read
+      to_reactor(std::move(c));
+      return nullptr;
+    }
   }
   const auto now = Clock::now();
   {
