@@ -18,6 +18,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <string>
 #include <thread>
@@ -117,6 +118,13 @@ int single(int port, int steps) {
     auto res = c.Post(("/v1/agents/" + r.id + "/steps").c_str(), body, "application/json");
     ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
     if (!res || res->status != 200 || !r.take(res->body)) ++errors;
+  }
+  // EFEPLAN_LOAD_TRACE=FILE: every step's round trip, ms, one a line.
+  if (const char* trace = std::getenv("EFEPLAN_LOAD_TRACE")) {
+    if (std::FILE* f = std::fopen(trace, "w")) {
+      for (double v : ms) std::fprintf(f, "%.4f\n", v);
+      std::fclose(f);
+    }
   }
   json out = {{"mode", "single"}, {"steps", steps}, {"errors", errors},
               {"p50_ms", quantile(ms, 0.5)}, {"p90_ms", quantile(ms, 0.9)},

@@ -329,6 +329,13 @@ SqliteStore::SqliteStore(std::filesystem::path path, Options options)
   }
 }
 
+namespace {
+// The checkpoint thread's passes at most, and the -wal pages a commit's
+// catch-up may be left with (see checkpoint_loop).
+constexpr int kCheckpointPasses = 6;
+constexpr int kCatchUpPages = 48;
+}  // namespace
+
 int SqliteStore::on_commit(void* self, sqlite3* db, const char* /*name*/, int wal_pages) {
   auto* store = static_cast<SqliteStore*>(self);
   const int mark = store->options_.checkpoint_pages;
@@ -337,10 +344,17 @@ int SqliteStore::on_commit(void* self, sqlite3* db, const char* /*name*/, int wa
   // after a checkpoint that left nothing behind. So the first commit after
   // each of the thread's checkpoints copies the few pages added meanwhile
   // itself, with no other writer in the way. The same when the thread fell
-  // behind (a machine too busy to schedule it), as SQLite's automatic
-  // checkpoint would. Not while the thread is checkpointing.
-  if (store->catch_up_.load() || wal_pages >= 8 * mark) {
-    std::unique_lock lock(store->checkpoint_mutex_, std::try_to_lock);
+  // behind (commits faster than it copies, a machine too busy to schedule
+  // it), as SQLite's automatic checkpoint would: then after the thread's
+  // pass in progress, if any; a catch-up is not worth waiting for.
+  const bool behind = wal_pages >= 8 * mark;
+  if (store->catch_up_.load() || behind) {
+    std::unique_lock lock(store->checkpoint_mutex_, std::defer_lock);
+    if (behind) {
+      lock.lock();
+    } else {
+      (void)lock.try_lock();
+    }
     if (lock.owns_lock()) {
       store->catch_up_ = false;
       if (sqlite3_wal_checkpoint_v2(db, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr) ==
@@ -366,15 +380,24 @@ void SqliteStore::checkpoint_loop() {
     wake_cv_.wait(lock, [this] { return checkpoint_wanted_ || checkpoint_stop_; });
     if (checkpoint_stop_) return;
     lock.unlock();
-    {
+    // PASSIVE: copies what no reader still needs, never waits for a lock;
+    // busy (another process checkpointing) or a full disk leave the pages in
+    // the -wal, where they are as durable, for the next attempt. Each pass
+    // copies the pages the -wal had when it began; passes go on while the
+    // previous one saw many pages arrive, so that the commit's catch-up
+    // (on_commit) has only a few left to copy.
+    int last_log = -1;
+    for (int pass = 0; pass < kCheckpointPasses; ++pass) {
+      int log = 0;
+      int copied = 0;
       std::lock_guard ck(checkpoint_mutex_);
-      // PASSIVE: copies what no reader still needs, never waits for a lock;
-      // busy (another process checkpointing) or a full disk leave the pages
-      // in the -wal, where they are as durable, for the next attempt.
-      if (sqlite3_wal_checkpoint_v2(checkpointer_conn_->db(), nullptr,
-                                    SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr) == SQLITE_OK) {
-        ++checkpoints_;
+      if (sqlite3_wal_checkpoint_v2(checkpointer_conn_->db(), nullptr, SQLITE_CHECKPOINT_PASSIVE,
+                                    &log, &copied) != SQLITE_OK) {
+        break;
       }
+      ++checkpoints_;
+      if (last_log >= 0 && log - last_log <= kCatchUpPages) break;
+      last_log = log;
     }
     lock.lock();
     // The commits made meanwhile asked again: the next commit's catch-up

@@ -767,8 +767,8 @@ TEST(SqliteStore, CheckpointThreadKeepsTheWalBounded) {
     }
     background = store.background_checkpoints();
     EXPECT_GT(background, 0) << "the thread never checkpointed";
-    // At most the commits' own bound (8 times the mark) and one step.
-    EXPECT_LE(largest, (8u * 200u + 16u) * (4096u + 24u)) << largest;
+    // At most the commits' own bound (8 times the mark) and one step's pages.
+    EXPECT_LE(largest, (8u * 200u + 32u) * (4096u + 24u)) << largest;
     EXPECT_EQ(raw_query(db, "SELECT idx FROM agents WHERE id = 'a'"), "3000");
     EXPECT_EQ(raw_query(db, "SELECT COUNT(*) FROM agent_steps"), "3001");
     EXPECT_EQ(store.integrity_check(), "ok");

@@ -67,8 +67,11 @@ class SqliteStore final : public Store {
     // disk fills up; 0: no reserve file.
     std::uintmax_t reserve_bytes = 256 * 1024;
     // -wal pages that wake the checkpoint thread (see above); 0: no thread,
-    // SQLite's automatic checkpoint inside the commit (at 1000 pages).
-    int checkpoint_pages = 1000;
+    // SQLite's automatic checkpoint inside the commit (at 1000 pages). 4000
+    // pages (16 MB): the commit's catch-up and the first commit after the
+    // -wal restarts (each with its fsyncs, a few ms on a virtual disk) come
+    // once every ~700 agent steps rather than every ~170.
+    int checkpoint_pages = 4000;
   };
 
   // Opens (creating the file and its folder) and migrates the schema.
