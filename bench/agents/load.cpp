@@ -5,7 +5,8 @@
 //
 //   efeplan-agents-load single PORT STEPS
 //     one kept-alive connection, one agent, STEPS steps back to back:
-//     p50 / p99 / max of the round trip, errors.
+//     p50 / p99 / max of the round trip, errors, and p50 / p99 of the
+//     server's own time for the step (its Server-Timing: app).
 //   efeplan-agents-load fleet PORT AGENTS CONNECTIONS ROUNDS
 //     AGENTS agents, CONNECTIONS kept-alive connections (one thread each);
 //     connection c steps agents c, c + CONNECTIONS, ... round-robin, ROUNDS
@@ -110,6 +111,7 @@ int single(int port, int steps) {
     return 1;
   }
   std::vector<double> ms;
+  std::vector<double> app;
   ms.reserve(static_cast<std::size_t>(steps));
   long errors = 0;
   for (int k = 0; k < steps; ++k) {
@@ -117,7 +119,15 @@ int single(int port, int steps) {
     const auto t0 = Clock::now();
     auto res = c.Post(("/v1/agents/" + r.id + "/steps").c_str(), body, "application/json");
     ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
-    if (!res || res->status != 200 || !r.take(res->body)) ++errors;
+    if (!res || res->status != 200 || !r.take(res->body)) {
+      ++errors;
+      continue;
+    }
+    // The server's own time for the step (parse, filter, plan, store, JSON).
+    const std::string timing = res->get_header_value("Server-Timing");
+    if (const auto at = timing.find("app;dur="); at != std::string::npos) {
+      app.push_back(std::atof(timing.c_str() + at + 8));
+    }
   }
   // EFEPLAN_LOAD_TRACE=FILE: every step's round trip, ms, one a line.
   if (const char* trace = std::getenv("EFEPLAN_LOAD_TRACE")) {
@@ -128,7 +138,8 @@ int single(int port, int steps) {
   }
   json out = {{"mode", "single"}, {"steps", steps}, {"errors", errors},
               {"p50_ms", quantile(ms, 0.5)}, {"p90_ms", quantile(ms, 0.9)},
-              {"p99_ms", quantile(ms, 0.99)}, {"max_ms", quantile(ms, 1.0)}};
+              {"p99_ms", quantile(ms, 0.99)}, {"max_ms", quantile(ms, 1.0)},
+              {"server_app_p50_ms", quantile(app, 0.5)}, {"server_app_p99_ms", quantile(app, 0.99)}};
   std::printf("%s\n", out.dump().c_str());
   return errors == 0 ? 0 : 1;
 }
