@@ -8,8 +8,12 @@
 // synchronous = NORMAL) on its own.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <string>
+#include <thread>
+#include <vector>
 #include <unistd.h>
 
 #include "efeplan/agent.hpp"
@@ -152,6 +156,65 @@ void BM_StoreAgentStep(benchmark::State& st) {
   std::filesystem::remove_all(dir);
 }
 BENCHMARK(BM_StoreAgentStep)->Unit(benchmark::kMicrosecond);
+
+// The store's write of a step when steps come as a robot sends them (here
+// every 250 us, about the rest of a step's time in the server), 4,000 steps
+// per iteration: the commits' p50 / p99 / p99.9 / max and how many took
+// over 2 ms, by the checkpoint thread's mark (Arg; 0: no thread, SQLite's
+// checkpoint inside the commit at 1,000 pages).
+void BM_StoreAgentStepPaced(benchmark::State& st) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("efeplan-bench-agents-paced-" + std::to_string(getpid()));
+  std::vector<double> ms;
+  for (auto _ : st) {
+    std::filesystem::remove_all(dir);
+    std::filesystem::create_directories(dir);
+    server::SqliteStore::Options options;
+    options.checkpoint_pages = static_cast<int>(st.range(0));
+    server::SqliteStore store(dir / "bench.db", options);
+    server::AgentRecord a;
+    a.id = "a";
+    a.name = "bench";
+    a.config = "{}";
+    a.state = std::string(560, 's');
+    server::AgentStepRecord s0;
+    s0.response = std::string(500, 'r');
+    s0.record = std::string(3200, 'x');
+    s0.request_hash = std::string(64, 'h');
+    if (!store.create_agent(a, s0, 0)) std::abort();
+    for (int64_t index = 0; index < 4000; ++index) {
+      server::AgentStepRecord s = s0;
+      s.index = index + 1;
+      const auto t0 = std::chrono::steady_clock::now();
+      if (store.record_agent_step("a", index, a.state, s, 0) != server::AgentWrite::kStored) {
+        std::abort();
+      }
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      std::this_thread::sleep_for(std::chrono::microseconds(250));
+    }
+  }
+  std::filesystem::remove_all(dir);
+  std::vector<double> sorted = ms;
+  std::sort(sorted.begin(), sorted.end());
+  const auto at = [&](double q) {
+    return sorted[std::min(sorted.size() - 1, static_cast<std::size_t>(q * sorted.size()))];
+  };
+  st.counters["p50_ms"] = at(0.5);
+  st.counters["p99_ms"] = at(0.99);
+  st.counters["p999_ms"] = at(0.999);
+  st.counters["max_ms"] = sorted.back();
+  st.counters["over_2ms_per_1000"] =
+      1000.0 * static_cast<double>(std::count_if(ms.begin(), ms.end(), [](double v) {
+        return v > 2.0;
+      })) / static_cast<double>(ms.size());
+}
+BENCHMARK(BM_StoreAgentStepPaced)
+    ->Arg(4000)
+    ->Arg(1000)
+    ->Arg(0)
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
