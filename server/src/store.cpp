@@ -387,6 +387,7 @@ void SqliteStore::checkpoint_loop() {
     // previous one saw many pages arrive, so that the commit's catch-up
     // (on_commit) has only a few left to copy.
     int last_log = -1;
+    bool copied_some = false;
     for (int pass = 0; pass < kCheckpointPasses; ++pass) {
       int log = 0;
       int copied = 0;
@@ -396,14 +397,17 @@ void SqliteStore::checkpoint_loop() {
         break;
       }
       ++checkpoints_;
+      copied_some = true;
       if (last_log >= 0 && log - last_log <= kCatchUpPages) break;
       last_log = log;
     }
     lock.lock();
     // The commits made meanwhile asked again: the next commit's catch-up
-    // (on_commit) takes their pages.
+    // (on_commit) takes their pages. After a failed pass (a full disk,
+    // another process checkpointing) the next commit past the mark asks
+    // the thread again instead.
     checkpoint_wanted_ = false;
-    catch_up_ = true;
+    if (copied_some) catch_up_ = true;
   }
 }
 
