@@ -7,6 +7,9 @@
 //     one kept-alive connection, one agent, STEPS steps back to back:
 //     p50 / p99 / max of the round trip, errors, and p50 / p99 of the
 //     server's own time for the step (its Server-Timing: app).
+//   efeplan-agents-load single_raw PORT STEPS
+//     the same over a plain socket (one send a request, the response read
+//     to its Content-Length): the round trip without cpp-httplib's client.
 //   efeplan-agents-load fleet PORT AGENTS CONNECTIONS ROUNDS
 //     AGENTS agents, CONNECTIONS kept-alive connections (one thread each);
 //     connection c steps agents c, c + CONNECTIONS, ... round-robin, ROUNDS
@@ -14,12 +17,19 @@
 //     200, any index that is not the next one).
 //
 // Every step carries its index. Prints one JSON object.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <random>
 #include <string>
 #include <thread>
@@ -144,6 +154,83 @@ int single(int port, int steps) {
   return errors == 0 ? 0 : 1;
 }
 
+// The same steps over a plain socket: each request written with one send,
+// the response read until its Content-Length is complete. The round trip is
+// then the server's and the kernel's, without cpp-httplib's client (which
+// costs about 0.1 ms of CPU a step here, part of it inside the round trip).
+int single_raw(int port, int steps) {
+  auto c = client(port);
+  Robot r;
+  if (!create(c, r, 1)) {
+    std::fprintf(stderr, "cannot create the agent\n");
+    return 1;
+  }
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    std::fprintf(stderr, "cannot connect\n");
+    return 1;
+  }
+  const int one = 1;
+  ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  const std::string head = "POST /v1/agents/" + r.id + "/steps HTTP/1.1\r\nHost: 127.0.0.1:" +
+                           std::to_string(port) +
+                           "\r\nContent-Type: application/json\r\nContent-Length: ";
+  std::vector<double> ms;
+  std::vector<double> app;
+  ms.reserve(static_cast<std::size_t>(steps));
+  long errors = 0;
+  std::string in;
+  char buf[65536];
+  for (int k = 0; k < steps; ++k) {
+    const std::string body = r.next_body();
+    const std::string req = head + std::to_string(body.size()) + "\r\n\r\n" + body;
+    const auto t0 = Clock::now();
+    bool ok = ::send(fd, req.data(), req.size(), MSG_NOSIGNAL) == static_cast<ssize_t>(req.size());
+    std::size_t head_end = std::string::npos;
+    std::size_t length = 0;
+    in.clear();
+    while (ok) {
+      const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+      if (n <= 0) {
+        ok = false;
+        break;
+      }
+      in.append(buf, static_cast<std::size_t>(n));
+      if (head_end == std::string::npos) {
+        head_end = in.find("\r\n\r\n");
+        if (head_end == std::string::npos) continue;
+        const auto at = in.find("\r\nContent-Length: ");
+        if (at == std::string::npos || at > head_end) {
+          ok = false;
+          break;
+        }
+        length = std::strtoul(in.c_str() + at + 18, nullptr, 10);
+      }
+      if (in.size() >= head_end + 4 + length) break;
+    }
+    ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+    if (!ok || in.compare(0, 12, "HTTP/1.1 200") != 0 ||
+        !r.take(in.substr(head_end + 4, length))) {
+      ++errors;
+      break;  // the connection's framing is lost
+    }
+    if (const auto at = in.find("Server-Timing: app;dur="); at != std::string::npos && at < head_end) {
+      app.push_back(std::atof(in.c_str() + at + 23));
+    }
+  }
+  ::close(fd);
+  json out = {{"mode", "single_raw"}, {"steps", steps}, {"errors", errors},
+              {"p50_ms", quantile(ms, 0.5)}, {"p90_ms", quantile(ms, 0.9)},
+              {"p99_ms", quantile(ms, 0.99)}, {"max_ms", quantile(ms, 1.0)},
+              {"server_app_p50_ms", quantile(app, 0.5)}, {"server_app_p99_ms", quantile(app, 0.99)}};
+  std::printf("%s\n", out.dump().c_str());
+  return errors == 0 ? 0 : 1;
+}
+
 int fleet(int port, int agents, int connections, int rounds) {
   std::vector<Robot> robots(static_cast<std::size_t>(agents));
   {
@@ -205,11 +292,13 @@ int fleet(int port, int agents, int connections, int rounds) {
 int main(int argc, char** argv) {
   const std::string mode = argc > 1 ? argv[1] : "";
   if (mode == "single" && argc == 4) return single(std::atoi(argv[2]), std::atoi(argv[3]));
+  if (mode == "single_raw" && argc == 4) return single_raw(std::atoi(argv[2]), std::atoi(argv[3]));
   if (mode == "fleet" && argc == 6) {
     return fleet(std::atoi(argv[2]), std::atoi(argv[3]), std::atoi(argv[4]), std::atoi(argv[5]));
   }
   std::fprintf(stderr,
                "usage: efeplan-agents-load single PORT STEPS\n"
+               "       efeplan-agents-load single_raw PORT STEPS\n"
                "       efeplan-agents-load fleet PORT AGENTS CONNECTIONS ROUNDS\n");
   return 2;
 }

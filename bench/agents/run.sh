@@ -3,7 +3,8 @@
 # set-up: starts the server on a free loopback port with a throw-away SQLite
 # database (WAL, synchronous = NORMAL: every step is committed before its
 # answer), then runs bench/agents/load.cpp twice:
-#   1. one kept-alive connection, one agent, STEPS (2000) steps: p50 / p99;
+#   1. one kept-alive connection, one agent, STEPS (2000) steps: p50 / p99
+#      (cpp-httplib's client), then the same with a plain-socket client;
 #   2. AGENTS (1000) agents stepped round-robin by CONNECTIONS (64)
 #      kept-alive connections, ROUNDS (3) steps each: steps/s, p50 / p99,
 #      errors (must be 0).
@@ -56,6 +57,8 @@ c0="$(cpu)"
 "$load" single "$port" "$steps"
 c1="$(cpu)"
 echo "server CPU per step (single connection): $(awk -v a="$c0" -v b="$c1" -v t="$tick" -v n="$steps" 'BEGIN {printf "%.3f ms", (b - a) * 1000 / t / n}')"
+"$load" single_raw "$port" "$steps"
+c1="$(cpu)"
 "$load" fleet "$port" "$agents" "$conns" "$rounds"
 c2="$(cpu)"
 echo "server CPU per step (fleet, creations included): $(awk -v a="$c1" -v b="$c2" -v t="$tick" -v n="$((agents * (rounds + 1)))" 'BEGIN {printf "%.3f ms", (b - a) * 1000 / t / n}')"
