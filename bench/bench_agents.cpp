@@ -8,13 +8,13 @@
 // synchronous = NORMAL) on its own.
 #include <benchmark/benchmark.h>
 
+#include <unistd.h>
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
-#include <unistd.h>
 
 #include "efeplan/agent.hpp"
 #include "efeplan/presets.hpp"
@@ -205,9 +205,9 @@ void BM_StoreAgentStepPaced(benchmark::State& st) {
   st.counters["p999_ms"] = at(0.999);
   st.counters["max_ms"] = sorted.back();
   st.counters["over_2ms_per_1000"] =
-      1000.0 * static_cast<double>(std::count_if(ms.begin(), ms.end(), [](double v) {
-        return v > 2.0;
-      })) / static_cast<double>(ms.size());
+      1000.0 *
+      static_cast<double>(std::count_if(ms.begin(), ms.end(), [](double v) { return v > 2.0; })) /
+      static_cast<double>(ms.size());
 }
 BENCHMARK(BM_StoreAgentStepPaced)
     ->Arg(4000)

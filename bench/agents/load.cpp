@@ -146,10 +146,15 @@ int single(int port, int steps) {
       std::fclose(f);
     }
   }
-  json out = {{"mode", "single"}, {"steps", steps}, {"errors", errors},
-              {"p50_ms", quantile(ms, 0.5)}, {"p90_ms", quantile(ms, 0.9)},
-              {"p99_ms", quantile(ms, 0.99)}, {"max_ms", quantile(ms, 1.0)},
-              {"server_app_p50_ms", quantile(app, 0.5)}, {"server_app_p99_ms", quantile(app, 0.99)}};
+  json out = {{"mode", "single"},
+              {"steps", steps},
+              {"errors", errors},
+              {"p50_ms", quantile(ms, 0.5)},
+              {"p90_ms", quantile(ms, 0.9)},
+              {"p99_ms", quantile(ms, 0.99)},
+              {"max_ms", quantile(ms, 1.0)},
+              {"server_app_p50_ms", quantile(app, 0.5)},
+              {"server_app_p99_ms", quantile(app, 0.99)}};
   std::printf("%s\n", out.dump().c_str());
   return errors == 0 ? 0 : 1;
 }
@@ -176,8 +181,8 @@ int single_raw(int port, int steps) {
   }
   const int one = 1;
   ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-  const std::string head = "POST /v1/agents/" + r.id + "/steps HTTP/1.1\r\nHost: 127.0.0.1:" +
-                           std::to_string(port) +
+  const std::string head = "POST /v1/agents/" + r.id +
+                           "/steps HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(port) +
                            "\r\nContent-Type: application/json\r\nContent-Length: ";
   std::vector<double> ms;
   std::vector<double> app;
@@ -213,20 +218,25 @@ int single_raw(int port, int steps) {
       if (in.size() >= head_end + 4 + length) break;
     }
     ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
-    if (!ok || in.compare(0, 12, "HTTP/1.1 200") != 0 ||
-        !r.take(in.substr(head_end + 4, length))) {
+    if (!ok || in.compare(0, 12, "HTTP/1.1 200") != 0 || !r.take(in.substr(head_end + 4, length))) {
       ++errors;
       break;  // the connection's framing is lost
     }
-    if (const auto at = in.find("Server-Timing: app;dur="); at != std::string::npos && at < head_end) {
+    const auto at = in.find("Server-Timing: app;dur=");
+    if (at != std::string::npos && at < head_end) {
       app.push_back(std::atof(in.c_str() + at + 23));
     }
   }
   ::close(fd);
-  json out = {{"mode", "single_raw"}, {"steps", steps}, {"errors", errors},
-              {"p50_ms", quantile(ms, 0.5)}, {"p90_ms", quantile(ms, 0.9)},
-              {"p99_ms", quantile(ms, 0.99)}, {"max_ms", quantile(ms, 1.0)},
-              {"server_app_p50_ms", quantile(app, 0.5)}, {"server_app_p99_ms", quantile(app, 0.99)}};
+  json out = {{"mode", "single_raw"},
+              {"steps", steps},
+              {"errors", errors},
+              {"p50_ms", quantile(ms, 0.5)},
+              {"p90_ms", quantile(ms, 0.9)},
+              {"p99_ms", quantile(ms, 0.99)},
+              {"max_ms", quantile(ms, 1.0)},
+              {"server_app_p50_ms", quantile(app, 0.5)},
+              {"server_app_p99_ms", quantile(app, 0.99)}};
   std::printf("%s\n", out.dump().c_str());
   return errors == 0 ? 0 : 1;
 }

@@ -158,8 +158,8 @@ ssize_t FrontDoor::Connection::write(const char* data, std::size_t size) {
     }
     corked = false;
     while (out_pos < out.size()) {  // what was gathered, first
-      const ssize_t n = ::send(fd, out.data() + out_pos, out.size() - out_pos,
-                               MSG_NOSIGNAL | MSG_DONTWAIT);
+      const ssize_t n =
+          ::send(fd, out.data() + out_pos, out.size() - out_pos, MSG_NOSIGNAL | MSG_DONTWAIT);
       if (n > 0) {
         out_pos += static_cast<std::size_t>(n);
         sent_bytes += static_cast<std::size_t>(n);
@@ -615,7 +615,7 @@ void FrontDoor::worker_loop() {
 }
 
 std::unique_ptr<FrontDoor::Connection> FrontDoor::serve_on_worker(std::unique_ptr<Connection> c,
-                                                                   bool stop_now) {
+                                                                  bool stop_now) {
   const bool compute = c->compute;
   c->state = State::kServing;
   const bool last = c->served + 1 >= options_.keep_alive_max || stop_now || c->eof;
@@ -719,9 +719,9 @@ std::unique_ptr<FrontDoor::Connection> FrontDoor::keep_next(std::unique_ptr<Conn
       return nullptr;
     }
     // Served here only when the queue would hand it to a worker at once.
-    const bool now_ok = !c->compute || (compute_.empty() &&
-                                        compute_running_ < options_.max_inflight &&
-                                        !admission_.refusing());
+    const bool now_ok =
+        !c->compute ||
+        (compute_.empty() && compute_running_ < options_.max_inflight && !admission_.refusing());
     if (now_ok) {
       c->queued_at = now;
       if (c->compute) {

@@ -556,9 +556,9 @@ TEST(FrontDoor, PipelinedRequestsAndExpectContinue) {
 TEST(FrontDoor, KeptConnectionsAreServedBackToBackUnderTheSameRules) {
   TempDir dir;
   const std::string key = "k3pt-c0nnecti0ns-key-0123456789";
-  ServerProcess server(dir.path(), {"--threads", "3", "--max-inflight", "1", "--max-queued", "0",
-                                    "--header-timeout-ms", "1000", "--api-key", key,
-                                    "--no-access-log"});
+  ServerProcess server(dir.path(),
+                       {"--threads", "3", "--max-inflight", "1", "--max-queued", "0",
+                        "--header-timeout-ms", "1000", "--api-key", key, "--no-access-log"});
   server.start();
   const std::string auth = "Authorization: Bearer " + key + "\r\n";
   const std::string plan = plan_request().dump();
@@ -603,8 +603,10 @@ TEST(FrontDoor, KeptConnectionsAreServedBackToBackUnderTheSameRules) {
     }
     int failures = 0;
     const double worst = worst_healthz_ms(server.port(), 10, &failures);
-    std::printf("[front door] /healthz worst of 10 with 3 kept connections stalled in a head: "
-                "%.2f ms\n", worst);
+    std::printf(
+        "[front door] /healthz worst of 10 with 3 kept connections stalled in a head: "
+        "%.2f ms\n",
+        worst);
     EXPECT_EQ(failures, 0);
     EXPECT_LT(worst, 500.0);
     for (auto& c : stalled) {
@@ -625,10 +627,12 @@ TEST(FrontDoor, KeptConnectionsAreServedBackToBackUnderTheSameRules) {
       if (!b.send(post("/v1/landscape", big, auth))) return 0;
       return b.response(std::chrono::milliseconds(60000)).status;
     });
-    ASSERT_TRUE(eventually([&] {
-      auto m = server.client().Get("/metrics", {{"Authorization", "Bearer " + key}});
-      return m && m->body.find("efeplan_http_compute_executing 1") != std::string::npos;
-    }, std::chrono::milliseconds(10000)));
+    ASSERT_TRUE(eventually(
+        [&] {
+          auto m = server.client().Get("/metrics", {{"Authorization", "Bearer " + key}});
+          return m && m->body.find("efeplan_http_compute_executing 1") != std::string::npos;
+        },
+        std::chrono::milliseconds(10000)));
     Raw c(server.port());
     ASSERT_TRUE(c.send(healthz + post("/v1/plan", plan, auth)));
     const auto rs = c.responses(2, std::chrono::milliseconds(10000));

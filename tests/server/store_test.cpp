@@ -759,9 +759,9 @@ TEST(SqliteStore, CheckpointThreadKeepsTheWalBounded) {
     for (int64_t k = 1; k <= 3000; ++k) {
       auto step = make_step(k);
       step.record = R"({"step":)" + std::to_string(k) + R"(,"pad":")" + big + "\"}";
-      ASSERT_EQ(store.record_agent_step("a", k - 1, R"({"index":)" + std::to_string(k) + "}",
-                                        step, 0),
-                AgentWrite::kStored);
+      ASSERT_EQ(
+          store.record_agent_step("a", k - 1, R"({"index":)" + std::to_string(k) + "}", step, 0),
+          AgentWrite::kStored);
       std::error_code ec;
       largest = std::max(largest, fs::file_size(wal, ec));
     }

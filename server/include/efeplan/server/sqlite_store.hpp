@@ -207,8 +207,8 @@ class SqliteStore final : public Store {
   std::mutex checkpoint_mutex_;
   std::mutex wake_mutex_;
   std::condition_variable wake_cv_;
-  bool checkpoint_wanted_ = false;  // guarded by wake_mutex_
-  bool checkpoint_stop_ = false;    // guarded by wake_mutex_
+  bool checkpoint_wanted_ = false;     // guarded by wake_mutex_
+  bool checkpoint_stop_ = false;       // guarded by wake_mutex_
   std::atomic<bool> catch_up_{false};  // the thread's last checkpoint was incomplete
   std::atomic<int64_t> checkpoints_{0};
   std::atomic<int64_t> inline_checkpoints_{0};
