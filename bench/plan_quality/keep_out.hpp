@@ -60,19 +60,7 @@ inline KeepOutProblem make_keep_out_problem(uint64_t seed, int index) {
 }
 
 inline Outcome solve_keep_out(const KeepOutProblem& kp, const SolverOptions& solver) {
-  const Problem& p = kp.base;
-  PlanOptions o;
-  o.horizon = p.horizon;
-  o.bounds = p.bounds;
-  o.solver = solver;
-  o.keep_out = kp.keep_out;
-  Outcome out;
-  const auto t0 = std::chrono::steady_clock::now();
-  const Status st = plan(p.model, p.belief, p.goal, p.objective, o, out.plan);
-  out.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  out.ok = st.ok();
-  out.efe = out.ok ? out.plan.efe.total : 0.0;
-  return out;
+  return solve(kp.base, solver, std::nullopt, kp.keep_out);
 }
 
 namespace detail {

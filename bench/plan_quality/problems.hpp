@@ -135,12 +135,14 @@ struct Outcome {
 };
 
 inline Outcome solve(const Problem& p, const SolverOptions& solver,
-                     const std::optional<Eigen::MatrixXd>& start = std::nullopt) {
+                     const std::optional<Eigen::MatrixXd>& start = std::nullopt,
+                     const KeepOut& keep_out = KeepOut{}) {
   PlanOptions o;
   o.horizon = p.horizon;
   o.bounds = p.bounds;
   o.solver = solver;
   o.initial_controls = start;
+  o.keep_out = keep_out;
   Outcome out;
   const auto t0 = std::chrono::steady_clock::now();
   const Status st = plan(p.model, p.belief, p.goal, p.objective, o, out.plan);
