@@ -88,15 +88,7 @@ inline void ref_constraints(unsigned m, double* result, unsigned n, const double
     return;
   }
   std::copy(c->g.begin(), c->g.end(), result);
-  if (grad != nullptr) {
-    std::vector<double> w(m, 0.0);
-    for (unsigned i = 0; i < m; ++i) {
-      w[i] = 1.0;
-      std::fill(grad + static_cast<size_t>(i) * n, grad + static_cast<size_t>(i + 1) * n, 0.0);
-      c->kev->gradient(w.data(), grad + static_cast<size_t>(i) * n);
-      w[i] = 0.0;
-    }
-  }
+  if (grad != nullptr) c->kev->jacobian(grad);
 }
 
 }  // namespace detail

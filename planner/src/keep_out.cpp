@@ -271,6 +271,26 @@ void KeepOutEvaluator::gradient(const double* w, double* grad_u) const {
   }
 }
 
+void KeepOutEvaluator::jacobian(double* jac) const {
+  // Row (t, k): lambda_t = E^T dz/dm_t, lambda_s = A^T lambda_{s+1}, and
+  // d/du_s = B^T lambda_s for s <= t.
+  const int K = num_disks(), n = num_variables();
+  std::fill(jac, jac + static_cast<size_t>(num_constraints()) * static_cast<size_t>(n), 0.0);
+  for (int t = 0; t < horizon_; ++t) {
+    for (int k = 0; k < K; ++k) {
+      const auto i = static_cast<size_t>(t * K + k);
+      double* row = jac + i * static_cast<size_t>(n);
+      StateVec lam = StateVec::Zero(dx_);
+      lam(ko_.position[0]) = grad_z_[i](0);
+      lam(ko_.position[1]) = grad_z_[i](1);
+      for (int s = t; s >= 0; --s) {
+        if (s < t) lam = (dyn_.A.transpose() * lam).eval();
+        for (int j = 0; j < du_; ++j) row[s * du_ + j] = dyn_.B.col(j).dot(lam);
+      }
+    }
+  }
+}
+
 Status keep_out_report(KeepOutEvaluator& ev, const double* u, KeepOutReport& out, bool exact) {
   const int T = ev.horizon(), K = ev.num_disks();
   std::vector<double> g(static_cast<size_t>(ev.num_constraints()));

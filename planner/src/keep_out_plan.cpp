@@ -138,20 +138,6 @@ class LagrangianObjective final : public ObjectiveFunction {
 };
 
 
-// The constraints' Jacobian (num_constraints x n, row-major) at the point of
-// kev's last evaluate(): one adjoint pass per constraint.
-void constraint_jacobian(const KeepOutEvaluator& kev, double* jac, int n) {
-  const int m = kev.num_constraints();
-  std::vector<double> w(static_cast<size_t>(m), 0.0);
-  for (int i = 0; i < m; ++i) {
-    w[static_cast<size_t>(i)] = 1.0;
-    double* row = jac + static_cast<ptrdiff_t>(i) * n;
-    std::fill(row, row + n, 0.0);
-    kev.gradient(w.data(), row);
-    w[static_cast<size_t>(i)] = 0.0;
-  }
-}
-
 // Multiplier estimates at x for the constraints within kActive of their
 // limit: the non-negative least-squares fit of grad f + J^T lambda = 0 over
 // the variables not on a bound (an active-set loop that drops the most
@@ -196,6 +182,40 @@ std::vector<double> estimate_multipliers(const std::vector<double>& x, const std
     active.erase(active.begin() + worst);
   }
   return lambda;
+}
+
+// The KKT test of plan_keep_out at x, the point of kev's last evaluate()
+// (constraint values g), with the EFE's value f and gradient gf there and
+// multipliers lambda: c_i = g_i + kMargin <= kMargin (every bound within its
+// limit), the projected gradient of f + sum lambda_i c_i within
+// gradient_tolerance * max(1, |f|), and complementarity |lambda_i c_i|
+// within the same.
+struct Kkt {
+  double violation = 0;        // max_i c_i (or 0)
+  double projected_gradient = 0;
+  double complementarity = 0;
+  double tolerance = 0;
+  double largest_multiplier = 0;
+  [[nodiscard]] bool holds() const {
+    return violation <= kMargin && projected_gradient <= tolerance && complementarity <= tolerance;
+  }
+};
+Kkt kkt_at(const KeepOutEvaluator& kev, const std::vector<double>& x, const std::vector<double>& g,
+           double f, std::vector<double> gf, const std::vector<double>& lambda,
+           const std::vector<double>& lower, const std::vector<double>& upper,
+           double gradient_tolerance) {
+  Kkt k;
+  for (size_t i = 0; i < g.size(); ++i) {
+    const double c = g[i] + kMargin;
+    k.violation = std::max(k.violation, c);
+    k.complementarity = std::max(k.complementarity, std::abs(lambda[i] * c));
+    k.largest_multiplier = std::max(k.largest_multiplier, lambda[i]);
+  }
+  kev.gradient(lambda.data(), gf.data());
+  k.projected_gradient = projected_gradient_norm(x.data(), gf.data(), lower.data(), upper.data(),
+                                                 static_cast<int>(x.size()));
+  k.tolerance = gradient_tolerance * std::max(1.0, std::abs(f));
+  return k;
 }
 
 // One run of NLopt's SLSQP on the EFE under the constraints c_i = g_i +
@@ -329,7 +349,7 @@ class Sqp {
       return;
     }
     for (unsigned i = 0; i < m; ++i) result[i] = s->gc_[i] + kMargin;
-    if (grad != nullptr) constraint_jacobian(s->kev_, grad, static_cast<int>(n));
+    if (grad != nullptr) s->kev_.jacobian(grad);
   }
 
   EfeEvaluator& ev_;
@@ -485,7 +505,8 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
   LagrangianObjective L(ev, kev);
   Algorithm found_by = options.solver.algorithm;
   bool sqp_converged = false;
-  std::vector<double> x_sqp;  // SQP's best feasible point short of KKT, if any
+  // SQP's best feasible point short of KKT (if any) and its multipliers.
+  std::vector<double> x_sqp, lambda_sqp;
   if (have_feasible) {
     // 3a. SLSQP on the constrained problem from the feasible point (and,
     // under `auto`, from the unconstrained plan too: the outside of a disk
@@ -524,39 +545,25 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
       if (!r.have_feasible) continue;
       st = kev.evaluate(r.x.data(), g.data());
       if (!st.ok()) return st;
-      constraint_jacobian(kev, jac.data(), static_cast<int>(n));
+      kev.jacobian(jac.data());
       double f = 0;
       st = ev.evaluate(r.x.data(), gf.data(), f);
       if (!st.ok()) return st;
-      double violation = 0;
-      for (size_t i = 0; i < c.size(); ++i) {
-        c[i] = g[i] + kMargin;
-        violation = std::max(violation, c[i]);
-      }
-      const std::vector<double> lambda = estimate_multipliers(r.x, gf, jac, c, lower, upper);
-      std::vector<double> gl = gf;
-      kev.gradient(lambda.data(), gl.data());  // at r.x: the last evaluate()
-      const double pg = projected_gradient_norm(r.x.data(), gl.data(), lower.data(), upper.data(),
-                                                static_cast<int>(n));
-      const double tol = options.solver.gradient_tolerance * std::max(1.0, std::abs(f));
-      double complementarity = 0, largest = 0;
-      for (size_t i = 0; i < c.size(); ++i) {
-        complementarity = std::max(complementarity, std::abs(lambda[i] * c[i]));
-        largest = std::max(largest, lambda[i]);
-      }
-      const bool kkt = violation <= kMargin && pg <= tol && complementarity <= tol;
-      if (kkt && f < best_kkt) {
+      for (size_t i = 0; i < c.size(); ++i) c[i] = g[i] + kMargin;
+      std::vector<double> lambda = estimate_multipliers(r.x, gf, jac, c, lower, upper);
+      const Kkt k = kkt_at(kev, r.x, g, f, gf, lambda, lower, upper, options.solver.gradient_tolerance);
+      if (k.holds() && f < best_kkt) {
         best_kkt = f;
         x = r.x;
-        L.lambda = lambda;
-        lagrangian_pg = pg;
-        tolerance = tol;
-        max_multiplier = largest;
+        L.lambda = std::move(lambda);
+        lagrangian_pg = k.projected_gradient;
+        tolerance = k.tolerance;
+        max_multiplier = k.largest_multiplier;
         sqp_converged = true;
-      } else if (!kkt && f < best_other) {
+      } else if (!k.holds() && f < best_other) {
         best_other = f;
         x_sqp = r.x;
-        if (!sqp_converged) L.lambda = lambda;
+        lambda_sqp = std::move(lambda);
       }
     }
     if (sqp_converged) {
@@ -573,6 +580,7 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
     double f_free = free.efe.total;
     L.rho = std::clamp(10.0 * std::max(1.0, std::abs(f_free)) / std::max(1.0, static_cast<double>(m)),
                        1.0, 1e4);
+    if (!x_sqp.empty()) L.lambda = lambda_sqp;
     status = SolverStatus::kStalled;
     for (outer = 0; outer < kMaxOuter; ++outer) {
       // Every inner solve is run to the first-order conditions of L (the
@@ -622,17 +630,12 @@ Status plan_keep_out(const Model& model, const Gaussian& belief, const Goal& goa
       double f = 0;
       st = ev.evaluate(x.data(), gf.data(), f);
       if (!st.ok()) return st;
-      kev.gradient(L.lambda.data(), gf.data());  // at x: the last evaluate()
-      lagrangian_pg = projected_gradient_norm(x.data(), gf.data(), lower.data(), upper.data(),
-                                              static_cast<int>(n));
-      tolerance = options.solver.gradient_tolerance * std::max(1.0, std::abs(f));
-      double complementarity = 0;
-      max_multiplier = 0;
-      for (size_t i = 0; i < g.size(); ++i) {
-        complementarity = std::max(complementarity, std::abs(L.lambda[i] * (g[i] + kMargin)));
-        max_multiplier = std::max(max_multiplier, L.lambda[i]);
-      }
-      if (violation <= kMargin && lagrangian_pg <= tolerance && complementarity <= tolerance) {
+      const Kkt k = kkt_at(kev, x, g, f, std::move(gf), L.lambda, lower, upper,
+                           options.solver.gradient_tolerance);
+      lagrangian_pg = k.projected_gradient;
+      tolerance = k.tolerance;
+      max_multiplier = k.largest_multiplier;
+      if (k.holds()) {
         status = SolverStatus::kConverged;
         message = "KKT conditions hold under the keep-out constraints";
         ++outer;

@@ -239,6 +239,20 @@ TEST(KeepOut, ConstraintsMatchThePredictionFiniteDifferencesAndMonteCarlo) {
       EXPECT_NEAR((kev.position_mean(t) - Vec2(st.mean(0), st.mean(1))).norm(), 0.0, 1e-12);
       EXPECT_NEAR((kev.position_cov(t) - st.cov.topLeftCorner(2, 2)).norm(), 0.0, 1e-12);
     }
+    // The Jacobian's rows are the constraints' gradients (unit weights),
+    // which are checked against central differences below.
+    std::vector<double> jac(static_cast<size_t>(m) * static_cast<size_t>(n), -1.0);
+    kev.jacobian(jac.data());
+    for (int i = 0; i < m; ++i) {
+      std::vector<double> w(static_cast<size_t>(m), 0.0), grad(static_cast<size_t>(n), 0.0);
+      w[static_cast<size_t>(i)] = 1.0;
+      kev.gradient(w.data(), grad.data());
+      for (int j = 0; j < n; ++j) {
+        EXPECT_NEAR(jac[static_cast<size_t>(i * n + j)], grad[static_cast<size_t>(j)],
+                    1e-13 * std::max(1.0, std::abs(grad[static_cast<size_t>(j)])))
+            << trial << " constraint " << i << " control " << j;
+      }
+    }
     // Each constraint's gradient (unit weights) against central differences.
     for (int i = 0; i < m; ++i) {
       std::vector<double> w(static_cast<size_t>(m), 0.0), grad(static_cast<size_t>(n), 0.0);

@@ -111,6 +111,10 @@ class KeepOutEvaluator {
   // grad_u += sum_i w_i dg_i/du at the point of the last evaluate() (an
   // adjoint pass over the horizon: O(T D_x^2)).
   void gradient(const double* w, double* grad_u) const;
+  // The constraints' Jacobian dg_i/du at the point of the last evaluate():
+  // num_constraints rows of num_variables, row-major (row i is gradient()
+  // with w = e_i; a constraint of step t has zeros after t).
+  void jacobian(double* jac) const;
   // Per step: the predicted position means of the last evaluate().
   [[nodiscard]] const Vec2& position_mean(int t) const { return pos_[static_cast<size_t>(t)]; }
   [[nodiscard]] double bound_probability(int i) const { return prob_[static_cast<size_t>(i)]; }
