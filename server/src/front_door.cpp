@@ -33,6 +33,24 @@ constexpr std::chrono::milliseconds kLinger{2000};
 // Response bytes a worker gathers before its first send (Connection::write).
 constexpr std::size_t kCorkBytes = 64 * 1024;
 
+// Sends data[done, size) without blocking, advancing done and sent: true
+// when the socket took all of it or would block (what is left stays for
+// later), false when the client is gone.
+bool send_some(int fd, const char* data, std::size_t size, std::size_t& done, std::size_t& sent) {
+  while (done < size) {
+    const ssize_t n = ::send(fd, data + done, size - done, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n > 0) {
+      done += static_cast<std::size_t>(n);
+      sent += static_cast<std::size_t>(n);
+      continue;
+    }
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return true;
+    return false;
+  }
+  return true;
+}
+
 // The connection a worker thread is serving (for write_access_line).
 thread_local FrontDoor::Connection* t_serving = nullptr;
 
@@ -157,32 +175,12 @@ ssize_t FrontDoor::Connection::write(const char* data, std::size_t size) {
       return static_cast<ssize_t>(size);
     }
     corked = false;
-    while (out_pos < out.size()) {  // what was gathered, first
-      const ssize_t n =
-          ::send(fd, out.data() + out_pos, out.size() - out_pos, MSG_NOSIGNAL | MSG_DONTWAIT);
-      if (n > 0) {
-        out_pos += static_cast<std::size_t>(n);
-        sent_bytes += static_cast<std::size_t>(n);
-        continue;
-      }
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
-      return -1;  // the client is gone
-    }
+    // What was gathered, first.
+    if (!send_some(fd, out.data(), out.size(), out_pos, sent_bytes)) return -1;  // the client is gone
   }
   std::size_t done = 0;
   if (out_pos == out.size()) {  // nothing kept: try the socket
-    while (done < size) {
-      const ssize_t n = ::send(fd, data + done, size - done, MSG_NOSIGNAL | MSG_DONTWAIT);
-      if (n > 0) {
-        done += static_cast<std::size_t>(n);
-        sent_bytes += static_cast<std::size_t>(n);
-        continue;
-      }
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
-      return -1;  // the client is gone
-    }
+    if (!send_some(fd, data, size, done, sent_bytes)) return -1;  // the client is gone
   }
   if (done < size) {
     if (out_pos > 0 && out_pos == out.size()) {
@@ -738,21 +736,12 @@ std::unique_ptr<FrontDoor::Connection> FrontDoor::keep_next(std::unique_ptr<Conn
 }
 
 bool FrontDoor::flush(Connection& c) {
-  while (c.out_pos < c.out.size()) {
-    const ssize_t n = ::send(c.fd, c.out.data() + c.out_pos, c.out.size() - c.out_pos,
-                             MSG_NOSIGNAL | MSG_DONTWAIT);
-    if (n > 0) {
-      c.out_pos += static_cast<std::size_t>(n);
-      c.sent_bytes += static_cast<std::size_t>(n);
-      continue;
-    }
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return false;
+  if (!send_some(c.fd, c.out.data(), c.out.size(), c.out_pos, c.sent_bytes)) {
     c.eof = true;  // the client is gone
     c.close_after = true;
     return true;
   }
-  return true;
+  return c.out_pos == c.out.size();
 }
 
 std::unique_ptr<FrontDoor::Connection> FrontDoor::response_done(std::unique_ptr<Connection> c) {

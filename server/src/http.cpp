@@ -34,6 +34,21 @@ void address_of(const sockaddr_storage& addr, std::string& ip, int& port) {
   ip = buf;
 }
 
+// The address lookup(fd) gives (getpeername or getsockname), kept in
+// cache_ip / cache_port (port -1: not looked up yet); on failure ip and port
+// are left as they are.
+void cached_address(int (*lookup)(int, sockaddr*, socklen_t*), int fd, std::string& cache_ip,
+                    int& cache_port, std::string& ip, int& port) {
+  if (cache_port < 0) {
+    sockaddr_storage addr{};
+    socklen_t len = sizeof addr;
+    if (lookup(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) return;
+    address_of(addr, cache_ip, cache_port);
+  }
+  ip = cache_ip;
+  port = cache_port;
+}
+
 // cpp-httplib's view of a front-door connection during one request.
 class ConnectionStream final : public httplib::Stream {
  public:
@@ -45,24 +60,10 @@ class ConnectionStream final : public httplib::Stream {
   // A connection's addresses do not change: looked up once (two system
   // calls a request otherwise).
   void get_remote_ip_and_port(std::string& ip, int& port) const override {
-    if (conn_.peer_port < 0) {
-      sockaddr_storage addr{};
-      socklen_t len = sizeof addr;
-      if (::getpeername(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) return;
-      address_of(addr, conn_.peer_ip, conn_.peer_port);
-    }
-    ip = conn_.peer_ip;
-    port = conn_.peer_port;
+    cached_address(::getpeername, conn_.fd, conn_.peer_ip, conn_.peer_port, ip, port);
   }
   void get_local_ip_and_port(std::string& ip, int& port) const override {
-    if (conn_.local_port < 0) {
-      sockaddr_storage addr{};
-      socklen_t len = sizeof addr;
-      if (::getsockname(conn_.fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) return;
-      address_of(addr, conn_.local_ip, conn_.local_port);
-    }
-    ip = conn_.local_ip;
-    port = conn_.local_port;
+    cached_address(::getsockname, conn_.fd, conn_.local_ip, conn_.local_port, ip, port);
   }
   socket_t socket() const override { return conn_.fd; }
 
