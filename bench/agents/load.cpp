@@ -113,6 +113,23 @@ httplib::Client client(int port) {
   return c;
 }
 
+// One connection's figures, one JSON line: round trips and the server's
+// own time (Server-Timing: app) per step; exits non-zero on any error.
+int report_single(const char* mode, int steps, int errors, const std::vector<double>& ms,
+                  const std::vector<double>& app) {
+  json out = {{"mode", mode},
+              {"steps", steps},
+              {"errors", errors},
+              {"p50_ms", quantile(ms, 0.5)},
+              {"p90_ms", quantile(ms, 0.9)},
+              {"p99_ms", quantile(ms, 0.99)},
+              {"max_ms", quantile(ms, 1.0)},
+              {"server_app_p50_ms", quantile(app, 0.5)},
+              {"server_app_p99_ms", quantile(app, 0.99)}};
+  std::printf("%s\n", out.dump().c_str());
+  return errors == 0 ? 0 : 1;
+}
+
 int single(int port, int steps) {
   auto c = client(port);
   Robot r;
@@ -146,17 +163,7 @@ int single(int port, int steps) {
       std::fclose(f);
     }
   }
-  json out = {{"mode", "single"},
-              {"steps", steps},
-              {"errors", errors},
-              {"p50_ms", quantile(ms, 0.5)},
-              {"p90_ms", quantile(ms, 0.9)},
-              {"p99_ms", quantile(ms, 0.99)},
-              {"max_ms", quantile(ms, 1.0)},
-              {"server_app_p50_ms", quantile(app, 0.5)},
-              {"server_app_p99_ms", quantile(app, 0.99)}};
-  std::printf("%s\n", out.dump().c_str());
-  return errors == 0 ? 0 : 1;
+  return report_single("single", steps, errors, ms, app);
 }
 
 // The same steps over a plain socket: each request written with one send,
@@ -228,17 +235,7 @@ int single_raw(int port, int steps) {
     }
   }
   ::close(fd);
-  json out = {{"mode", "single_raw"},
-              {"steps", steps},
-              {"errors", errors},
-              {"p50_ms", quantile(ms, 0.5)},
-              {"p90_ms", quantile(ms, 0.9)},
-              {"p99_ms", quantile(ms, 0.99)},
-              {"max_ms", quantile(ms, 1.0)},
-              {"server_app_p50_ms", quantile(app, 0.5)},
-              {"server_app_p99_ms", quantile(app, 0.99)}};
-  std::printf("%s\n", out.dump().c_str());
-  return errors == 0 ? 0 : 1;
+  return report_single("single_raw", steps, errors, ms, app);
 }
 
 int fleet(int port, int agents, int connections, int rounds) {

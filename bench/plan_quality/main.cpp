@@ -23,6 +23,49 @@
 
 namespace {
 
+// What both versions count of the default plans: their statuses and times,
+// and how they compare with the references.
+struct Tally {
+  int within = 0;
+  double worst = 0;
+  std::string worst_label;
+  std::vector<double> ms;
+  std::map<std::string, int> statuses;
+
+  void count(const efeplan::quality::Outcome& d) {
+    ms.push_back(d.ms);
+    ++statuses[efeplan::solver_status_name(d.plan.solver_status)];
+  }
+  // Prints the problems that miss the reference (all with verbose).
+  void compare(int k, const std::string& label, const efeplan::quality::Outcome& d,
+               const efeplan::quality::Outcome& r, bool verbose) {
+    const double gap = efeplan::quality::relative_gap(d.efe, r.efe);
+    if (gap <= 1e-6) ++within;
+    if (gap > worst) {
+      worst = gap;
+      worst_label = "#" + std::to_string(k) + " " + label;
+    }
+    if (gap > 1e-6 || verbose) {
+      std::printf("  #%d %s: default %.9g (%s, %d evals, %.3f ms) reference %.9g gap %.3g\n", k,
+                  label.c_str(), d.efe, efeplan::solver_status_name(d.plan.solver_status),
+                  d.plan.evaluations, d.ms, r.efe, gap);
+    }
+  }
+  void print_statuses() const {
+    std::printf("status:");
+    for (const auto& [name, n] : statuses) std::printf(" %s %d", name.c_str(), n);
+    std::printf("\n");
+  }
+  void print_times(double reference_ms) {
+    std::sort(ms.begin(), ms.end());
+    const auto q = [&](double f) {
+      return ms.empty() ? 0.0 : ms[static_cast<size_t>(f * static_cast<double>(ms.size() - 1))];
+    };
+    std::printf("time per default plan: median %.3f ms, p90 %.3f ms, max %.3f ms; reference %.1f ms per problem\n",
+                q(0.5), q(0.9), q(1.0), reference_ms);
+  }
+};
+
 // The keep-out version: the default plan of each problem against the
 // reference when both found a feasible plan; how often the default answered
 // `infeasible` where the reference found a feasible plan; whether every
@@ -34,12 +77,9 @@ int keep_out_quality(int problems, uint64_t seed, const efeplan::SolverOptions& 
   std::printf("keep-out planning quality: %d problems, seed %llu, strategy %s, algorithm %s\n",
               problems, static_cast<unsigned long long>(seed), strategy_name(solver.strategy),
               algorithm_name(solver.algorithm));
-  int compared = 0, within = 0, both_infeasible = 0, missed = 0, failed = 0, violating = 0;
+  int compared = 0, both_infeasible = 0, missed = 0, failed = 0, violating = 0;
   int augmented = 0;
-  double worst = 0;
-  std::string worst_label;
-  std::vector<double> ms;
-  std::map<std::string, int> statuses;
+  Tally tally;
   double ref_ms = 0;
   for (int k = 0; k < problems; ++k) {
     const quality::KeepOutProblem p = quality::make_keep_out_problem(seed, k);
@@ -52,8 +92,7 @@ int keep_out_quality(int problems, uint64_t seed, const efeplan::SolverOptions& 
       std::printf("  #%d %s: no plan\n", k, p.label.c_str());
       continue;
     }
-    ms.push_back(d.ms);
-    ++statuses[solver_status_name(d.plan.solver_status)];
+    tally.count(d);
     if (d.plan.outer_iterations > 0) ++augmented;
     const bool infeasible = d.plan.solver_status == SolverStatus::kInfeasible;
     if (!infeasible) {
@@ -84,32 +123,18 @@ int keep_out_quality(int problems, uint64_t seed, const efeplan::SolverOptions& 
       continue;
     }
     ++compared;
-    const double gap = quality::relative_gap(d.efe, r.efe);
-    if (gap <= 1e-6) ++within;
-    if (gap > worst) {
-      worst = gap;
-      worst_label = "#" + std::to_string(k) + " " + p.label;
-    }
-    if (gap > 1e-6 || verbose) {
-      std::printf("  #%d %s: default %.9g (%s, %d evals, %.3f ms) reference %.9g gap %.3g\n", k,
-                  p.label.c_str(), d.efe, solver_status_name(d.plan.solver_status),
-                  d.plan.evaluations, d.ms, r.efe, gap);
-    }
+    tally.compare(k, p.label, d, r, verbose);
   }
-  std::sort(ms.begin(), ms.end());
-  const auto q = [&](double f) { return ms.empty() ? 0.0 : ms[static_cast<size_t>(f * (ms.size() - 1))]; };
   std::printf("both feasible: %d; default within 1e-6 relative of the reference: %d (%.1f%%)\n",
-              compared, within, compared > 0 ? 100.0 * within / compared : 0.0);
-  std::printf("worst relative gap: %.3g (%s)\n", worst, worst_label.c_str());
+              compared, tally.within, compared > 0 ? 100.0 * tally.within / compared : 0.0);
+  std::printf("worst relative gap: %.3g (%s)\n", tally.worst, tally.worst_label.c_str());
   std::printf("default infeasible where the reference found a feasible plan: %d; both infeasible: %d\n",
               missed, both_infeasible);
   std::printf("answers other than infeasible with a bound above the limit: %d\n", violating);
   std::printf("answers that needed the augmented Lagrangian (SQP short of the KKT conditions): %d\n",
               augmented);
-  std::printf("status:");
-  for (const auto& [name, count] : statuses) std::printf(" %s %d", name.c_str(), count);
-  std::printf("\ntime per default plan: median %.3f ms, p90 %.3f ms, max %.3f ms; reference %.1f ms per problem\n",
-              q(0.5), q(0.9), q(1.0), problems > 0 ? ref_ms / problems : 0.0);
+  tally.print_statuses();
+  tally.print_times(problems > 0 ? ref_ms / problems : 0.0);
   std::printf("no plan: %d\n", failed);
   return 0;
 }
@@ -160,11 +185,8 @@ int main(int argc, char** argv) {
   std::printf("planning quality: %d problems, seed %llu, strategy %s, algorithm %s\n", problems,
               static_cast<unsigned long long>(seed), strategy_name(solver.strategy),
               algorithm_name(solver.algorithm));
-  int within = 0, failed = 0, converged = 0, converged_false = 0;
-  double worst = 0;
-  std::string worst_label;
-  std::vector<double> ms;
-  std::map<std::string, int> statuses;
+  int failed = 0, converged = 0, converged_false = 0;
+  Tally tally;
   double ref_ms = 0;
   for (int k = 0; k < problems; ++k) {
     const quality::Problem p = quality::make_problem(seed, k);
@@ -177,36 +199,21 @@ int main(int argc, char** argv) {
       std::printf("  #%d %s: no plan (default %d, reference %d)\n", k, p.label.c_str(), d.ok, r.ok);
       continue;
     }
-    ms.push_back(d.ms);
-    ++statuses[solver_status_name(d.plan.solver_status)];
+    tally.count(d);
     if (d.plan.converged()) {
       ++converged;
       if (!(d.plan.projected_gradient_norm <= d.plan.gradient_tolerance)) ++converged_false;
     }
-    const double gap = quality::relative_gap(d.efe, r.efe);
-    if (gap <= 1e-6) ++within;
-    if (gap > worst) {
-      worst = gap;
-      worst_label = "#" + std::to_string(k) + " " + p.label;
-    }
-    if (gap > 1e-6 || verbose) {
-      std::printf("  #%d %s: default %.9g (%s, %d evals, %.3f ms) reference %.9g gap %.3g\n", k,
-                  p.label.c_str(), d.efe, solver_status_name(d.plan.solver_status),
-                  d.plan.evaluations, d.ms, r.efe, gap);
-    }
+    tally.compare(k, p.label, d, r, verbose);
   }
-  std::sort(ms.begin(), ms.end());
-  const auto q = [&](double f) { return ms.empty() ? 0.0 : ms[static_cast<size_t>(f * (ms.size() - 1))]; };
   const int solved = problems - failed;
-  std::printf("within 1e-6 relative of the reference: %d of %d (%.1f%%)\n", within, solved,
-              solved > 0 ? 100.0 * within / solved : 0.0);
-  std::printf("worst relative gap: %.3g (%s)\n", worst, worst_label.c_str());
-  std::printf("status:");
-  for (const auto& [name, count] : statuses) std::printf(" %s %d", name.c_str(), count);
-  std::printf("\nconverged plans whose projected gradient exceeds its tolerance: %d of %d\n",
+  std::printf("within 1e-6 relative of the reference: %d of %d (%.1f%%)\n", tally.within, solved,
+              solved > 0 ? 100.0 * tally.within / solved : 0.0);
+  std::printf("worst relative gap: %.3g (%s)\n", tally.worst, tally.worst_label.c_str());
+  tally.print_statuses();
+  std::printf("converged plans whose projected gradient exceeds its tolerance: %d of %d\n",
               converged_false, converged);
-  std::printf("time per default plan: median %.3f ms, p90 %.3f ms, max %.3f ms; reference %.1f ms per problem\n",
-              q(0.5), q(0.9), q(1.0), problems > 0 ? ref_ms / problems : 0.0);
+  tally.print_times(problems > 0 ? ref_ms / problems : 0.0);
   std::printf("no plan: %d\n", failed);
   return 0;
 }
