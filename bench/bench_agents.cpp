@@ -11,12 +11,14 @@
 #include <unistd.h>
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "efeplan/agent.hpp"
+#include "efeplan/planner.hpp"
 #include "efeplan/presets.hpp"
 #include "efeplan/rng.hpp"
 #include "efeplan/server/sqlite_store.hpp"
@@ -90,6 +92,80 @@ void BM_AgentStep(benchmark::State& st) {
   st.counters["warm_only"] = static_cast<double>(warm_only) / static_cast<double>(steps);
 }
 BENCHMARK(BM_AgentStep)->Unit(benchmark::kMicrosecond)->Repetitions(3)->ReportAggregatesOnly(true);
+
+// A long closed loop (4,000 steps without a reset, the robot of
+// bench/agents/load.cpp: it reaches its goal and hovers there, so its plans
+// often run past the station, through the unwrapped bearing's jump at +-pi):
+// per step the warm step's time and evaluations, and on the same belief two
+// references: the single solve from the shifted plan without the warm
+// step's cap (the warm step before the cap), and the default multi-start
+// strategy (the best plan the planner finds). Counters: quantiles of the
+// step's time and evaluations, steps per 1,000 whose EFE is above the
+// multi-start's by more than 1 (a different, worse local plan), and the
+// same for the uncapped solve.
+void BM_AgentLongLoop(benchmark::State& st) {
+  const AgentConfig c = paper_agent();
+  const int steps = static_cast<int>(st.range(0));
+  std::vector<double> ms, evals, uncapped_evals;
+  long zeros = 0, worse = 0, uncapped_worse = 0;
+  for (auto _ : st) {
+    const Scenario sc = presets::kouw2024();
+    Rng rng(5);
+    AgentState state;
+    PlanResult first;
+    if (!agent_start(c, sc.initial_belief, state, first).ok()) std::abort();
+    StateVec x = sc.initial_state;
+    const double dt = 0.5, s = 0.1;
+    for (int k = 0; k < steps; ++k) {
+      for (int a = 0; a < 2; ++a) {
+        x(a) += dt * x(a + 2) + 0.5 * dt * dt * state.control(a);
+        x(a + 2) += dt * state.control(a) + s * std::sqrt(dt) * rng.normal();
+      }
+      ObsVec y;
+      if (!c.model.sensor.value(x, y).ok()) std::abort();
+      for (int i = 0; i < 2; ++i) y(i) += 1e-3 * rng.normal();
+      AgentStepInput in;
+      in.observation = y;
+      AgentStepResult out;
+      AgentState next;
+      const auto t0 = std::chrono::steady_clock::now();
+      if (!agent_step(c, state, in, out, next).ok()) std::abort();
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      evals.push_back(out.plan.evaluations);
+      zeros += out.strategy == WarmStrategy::kWarmZeros;
+      PlanOptions single = c.plan;
+      single.solver.time_limit_ms = 0;
+      single.initial_controls = shift_plan(state.plan);
+      PlanResult uncapped, best;
+      if (!plan(c.model, next.belief, c.goal, c.objective, single, uncapped).ok()) std::abort();
+      PlanOptions multi = single;
+      multi.solver.strategy = Strategy::kAuto;
+      if (!plan(c.model, next.belief, c.goal, c.objective, multi, best).ok()) std::abort();
+      uncapped_evals.push_back(uncapped.evaluations);
+      worse += out.plan.efe.total > best.efe.total + 1.0;
+      uncapped_worse += uncapped.efe.total > best.efe.total + 1.0;
+      state = next;
+    }
+  }
+  const auto at = [](std::vector<double> v, double q) {
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))];
+  };
+  const double per = 1000.0 / static_cast<double>(ms.size());
+  st.counters["step_p50_ms"] = at(ms, 0.5);
+  st.counters["step_p99_ms"] = at(ms, 0.99);
+  st.counters["step_max_ms"] = at(ms, 1.0);
+  st.counters["evals_p50"] = at(evals, 0.5);
+  st.counters["evals_p99"] = at(evals, 0.99);
+  st.counters["evals_max"] = at(evals, 1.0);
+  st.counters["zeros_per_1000"] = static_cast<double>(zeros) * per;
+  st.counters["worse_by_1_per_1000"] = static_cast<double>(worse) * per;
+  st.counters["uncapped_evals_p99"] = at(uncapped_evals, 0.99);
+  st.counters["uncapped_evals_max"] = at(uncapped_evals, 1.0);
+  st.counters["uncapped_worse_by_1_per_1000"] = static_cast<double>(uncapped_worse) * per;
+}
+BENCHMARK(BM_AgentLongLoop)->Arg(4000)->Iterations(1)->Unit(benchmark::kMillisecond);
 
 // The plan of the same beliefs without the warm start: kSingle from zeros
 // (the paper) and the default multi-start strategy (kAuto).

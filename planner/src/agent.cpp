@@ -63,10 +63,12 @@ Status plan_as_is(const Model& model, const Gaussian& belief, const Goal& goal,
 
 }  // namespace
 
+int warm_run_cap(int n) { return 4 * n + 20; }
+
 const char* warm_strategy_name(WarmStrategy s) {
   switch (s) {
     case WarmStrategy::kWarm: return "warm_start";
-    case WarmStrategy::kWarmAuto: return "warm_start+auto";
+    case WarmStrategy::kWarmZeros: return "warm_start+zeros";
     case WarmStrategy::kCold: return "cold";
   }
   return "cold";
@@ -108,8 +110,15 @@ Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
     return cold;
   }
   const double budget = o.solver.time_limit_ms;  // 0: none
+  const int budget_evals = o.solver.max_evaluations;
+  // Keep-out plans are not capped: their solver's phases (feasibility, SQP,
+  // augmented Lagrangian) share the caller's budget themselves.
+  const int cap = options.keep_out.empty()
+                      ? std::min(budget_evals, warm_run_cap(options.horizon * model.control_dim()))
+                      : budget_evals;
   o.initial_controls = shift_plan(previous);
   o.solver.strategy = Strategy::kSingle;
+  o.solver.max_evaluations = cap;
   strategy = WarmStrategy::kWarm;
   Status st = plan(model, belief, goal, objective, o, out);
   if (st.code == Code::kCancelled) return st;
@@ -121,40 +130,53 @@ Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
            s == SolverStatus::kRoundoffLimited || s == SolverStatus::kInfeasible;
   };
   if (warm_ok && settled(out.solver_status)) return st;
-  // The warm solve stopped short (or failed): the default strategy from its
-  // point with what is left of the budget.
+  // It was cut at its cap (trapped against a jump of the objective, where a
+  // line search creeps for hundreds of evaluations) or failed: a second
+  // solve from zeros (the cold start) with the same cap and what is left of
+  // the budget, and the better plan. When the caller's own budget (time or
+  // evaluations) is what ran out, the warm plan is the answer.
+  const int spent = warm_ok ? out.evaluations : 0;
   const double left = budget > 0 ? budget - ms_since(t0) : 0.0;
-  if (budget > 0 && left <= 0.05) {
+  const bool cut_at_cap = !warm_ok || (out.solver_status == SolverStatus::kMaxEvaluations &&
+                                       cap < budget_evals);
+  if (!cut_at_cap || (budget > 0 && left <= 0.05) || budget_evals - spent < 1) {
     if (warm_ok) return st;
     // Out of time before the solver evaluated anything: the shifted plan
     // as it stands is the best control found.
     return plan_as_is(model, belief, goal, objective, o, *o.initial_controls, out);
   }
-  PlanOptions a = options;
-  a.solver.strategy = Strategy::kAuto;
-  a.solver.time_limit_ms = budget > 0 ? left : 0.0;
-  a.initial_controls = warm_ok ? out.controls : *o.initial_controls;
-  PlanResult more;
-  const Status st2 = plan(model, belief, goal, objective, a, more);
+  PlanOptions z = o;
+  z.initial_controls = Eigen::MatrixXd::Zero(options.horizon, model.control_dim());
+  z.solver.max_evaluations = std::min(budget_evals - spent, cap);
+  z.solver.time_limit_ms = budget > 0 ? left : 0.0;
+  PlanResult cold;
+  const Status st2 = plan(model, belief, goal, objective, z, cold);
+  if (st2.code == Code::kCancelled) return st2;
   if (!st2.ok()) {
-    if (warm_ok) return st;  // keep the warm plan
-    if (more.solver_status == SolverStatus::kTimeLimit) {
+    if (warm_ok) return st;
+    if (cold.solver_status == SolverStatus::kTimeLimit) {
       return plan_as_is(model, belief, goal, objective, o, *o.initial_controls, out);
     }
     return st2;
   }
-  if (!warm_ok || more.efe.total <= out.efe.total || (more.converged() && !out.converged())) {
-    const int evaluations = out.evaluations;
-    const int solves = out.local_solves;
-    out = std::move(more);
-    if (warm_ok) {
-      out.evaluations += evaluations;
-      out.local_solves += solves;
-      out.starts += 1;
-    }
+  strategy = WarmStrategy::kWarmZeros;
+  if (!warm_ok || cold.efe.total < out.efe.total) {
+    const int evaluations = spent;
+    out = std::move(cold);
+    out.evaluations += evaluations;
+  } else {
+    out.evaluations += cold.evaluations;
+  }
+  out.local_solves = 2;
+  out.starts = 2;
+  if (out.solver_status == SolverStatus::kMaxEvaluations && out.evaluations < budget_evals) {
+    // The plan returned is one cut at the cap, not at the caller's budget.
+    out.solver_status = SolverStatus::kStalled;
+    out.solver_message = "neither the solve from the shifted plan nor the one from zeros "
+                         "settled within " + std::to_string(cap) +
+                         " evaluations each; the better plan is returned";
   }
   out.time_ms = ms_since(t0);
-  strategy = WarmStrategy::kWarmAuto;
   return Status::Ok();
 }
 

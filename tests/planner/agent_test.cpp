@@ -218,4 +218,95 @@ TEST(Agent, WarmPlanIsNoWorseThanColdOnThePaperSetUp) {
               warm_evals, cold_evals, strictly_better, sc.steps);
 }
 
+// A step of a long closed loop on the paper's set-up (step 1,495 of 4,000
+// from bench/agents/load.cpp's robot, hovering near its goal): the plan
+// shifted from the previous step runs through the unwrapped bearing's jump
+// at +-pi (the negative x axis), where L-BFGS's line search creeps along the
+// jump. Uncapped, that single solve spends hundreds of evaluations and ends
+// stalled far above the best plan; the warm step cuts it at its cap, solves
+// again from zeros and keeps that plan, which the default multi-start
+// strategy (an independent search) confirms is the best one found.
+TEST(Agent, AWarmSolveTrappedAgainstTheBearingJumpIsCutAndTheSolveFromZerosWins) {
+  const efeplan::Scenario sc = efeplan::presets::kouw2024();
+  efeplan::AgentConfig c;
+  c.model = sc.model;
+  c.goal = sc.goal;
+  c.objective = efeplan::presets::kouw2024_agent("EFE2").objective;
+  c.plan = sc.plan;
+  c.plan.solver.time_limit_ms = 0;
+  ASSERT_EQ(c.plan.solver.strategy, efeplan::Strategy::kSingle);
+  ASSERT_FALSE(c.objective.wrap_angles);
+  efeplan::Gaussian b;
+  b.mean = efeplan::StateVec(4);
+  b.mean << 0.3513756840607233, 1.464208205111129, -0.4962007185235654, -0.8013605956971261;
+  b.cov = efeplan::StateMat(4, 4);
+  b.cov << 3.4323168218388723e-06, -7.943760631041896e-07, 8.62072533026628e-06,
+      -1.9999737639983826e-06, -7.943760631041896e-07, 1.357527868089489e-06,
+      -1.9939674647529733e-06, 3.4229722394694577e-06, 8.62072533026628e-06,
+      -1.9939674647529733e-06, 0.001486146836816809, -6.279991591500567e-06,
+      -1.9999737639983826e-06, 3.4229722394694577e-06, -6.279991591500567e-06,
+      0.0014658970212136592;
+  Eigen::MatrixXd previous(5, 2);
+  previous << -1.0, -1.0, -1.0, -0.8555483238107557, -0.8534721295347522, 1.0, 1.0,
+      -0.12740185698958204, 0.0, 0.0;
+  const int cap = efeplan::warm_run_cap(10);
+  ASSERT_EQ(cap, 60);
+
+  // The uncapped single solve from the shifted plan.
+  efeplan::PlanOptions single = c.plan;
+  single.initial_controls = efeplan::shift_plan(previous);
+  efeplan::PlanResult trapped;
+  ASSERT_TRUE(efeplan::plan(c.model, b, c.goal, c.objective, single, trapped).ok());
+  EXPECT_GT(trapped.evaluations, 5 * cap);
+  EXPECT_FALSE(trapped.converged());
+
+  efeplan::PlanResult warm;
+  efeplan::WarmStrategy strategy = efeplan::WarmStrategy::kWarm;
+  ASSERT_TRUE(efeplan::plan_warm(c.model, b, c.goal, c.objective, c.plan, previous, std::nullopt,
+                                 warm, strategy)
+                  .ok());
+  EXPECT_EQ(strategy, efeplan::WarmStrategy::kWarmZeros);
+  EXPECT_LE(warm.evaluations, 2 * cap);
+  EXPECT_EQ(warm.starts, 2);
+  EXPECT_LT(warm.efe.total, trapped.efe.total - 30.0);
+  // The plan is the solve from zeros with the cap.
+  efeplan::PlanOptions zeros = c.plan;
+  zeros.solver.max_evaluations = cap;
+  efeplan::PlanResult from_zeros;
+  ASSERT_TRUE(efeplan::plan(c.model, b, c.goal, c.objective, zeros, from_zeros).ok());
+  EXPECT_EQ(Mat(warm.controls), Mat(from_zeros.controls));
+  // The multi-start strategy from the shifted plan finds nothing lower.
+  efeplan::PlanOptions multi = single;
+  multi.solver.strategy = efeplan::Strategy::kAuto;
+  efeplan::PlanResult best;
+  ASSERT_TRUE(efeplan::plan(c.model, b, c.goal, c.objective, multi, best).ok());
+  EXPECT_LE(warm.efe.total, best.efe.total + 1e-6 * std::abs(best.efe.total));
+  std::printf("uncapped warm solve: %d evaluations, EFE %.6f; warm step: %d evaluations, EFE "
+              "%.6f (%s); multi-start: %d evaluations, EFE %.6f\n",
+              trapped.evaluations, trapped.efe.total, warm.evaluations, warm.efe.total,
+              efeplan::solver_status_name(warm.solver_status), best.evaluations, best.efe.total);
+}
+
+// The caller's evaluation budget below the cap is the caller's: a warm solve
+// that spends it answers max_evaluations, with no second solve.
+TEST(Agent, AWarmStepWithinTheCallersEvaluationBudgetSaysMaxEvaluations) {
+  efeplan::AgentConfig c = linear_agent();
+  c.plan.solver.strategy = efeplan::Strategy::kSingle;
+  c.plan.solver.max_evaluations = 3;
+  efeplan::Gaussian b0;
+  b0.mean = efeplan::StateVec::Zero(4);
+  b0.mean(1) = -1.0;
+  b0.cov = efeplan::StateMat::Identity(4, 4) * 0.5;
+  Eigen::MatrixXd previous = Eigen::MatrixXd::Constant(5, 2, 0.3);
+  efeplan::PlanResult out;
+  efeplan::WarmStrategy strategy = efeplan::WarmStrategy::kCold;
+  ASSERT_TRUE(efeplan::plan_warm(c.model, b0, c.goal, c.objective, c.plan, previous,
+                                 std::nullopt, out, strategy)
+                  .ok());
+  EXPECT_EQ(strategy, efeplan::WarmStrategy::kWarm);
+  EXPECT_EQ(out.solver_status, efeplan::SolverStatus::kMaxEvaluations);
+  EXPECT_EQ(out.evaluations, 3);
+  EXPECT_EQ(out.starts, 1);
+}
+
 }  // namespace

@@ -35,11 +35,17 @@ struct AgentState {
 
 // How a step's plan was found.
 enum class WarmStrategy {
-  kWarm,      // one local solve from the shifted previous plan converged
-  kWarmAuto,  // it did not: the default strategy from it, within the budget
-  kCold,      // no previous plan (the first plan): the configured strategy
+  kWarm,       // one local solve from the shifted previous plan settled
+  kWarmZeros,  // it was cut at its cap: a second solve from zeros, the better plan
+  kCold,       // no previous plan (the first plan): the configured strategy
 };
-const char* warm_strategy_name(WarmStrategy s);  // "warm_start", "warm_start+auto", "cold"
+const char* warm_strategy_name(WarmStrategy s);  // "warm_start", "warm_start+zeros", "cold"
+
+// The evaluations each local solve of a warm step may spend (n = horizon x
+// D_u variables): 4 n + 20, above what a solve that settles needs (L-BFGS on
+// the paper's robot, 4,000 steps: 99% within 43 of 60) and far below what
+// one trapped against the jump of an unwrapped bearing spends (hundreds).
+int warm_run_cap(int n);
 
 struct AgentStepInput {
   // The control applied before the observation; nullopt: the agent's last
@@ -76,11 +82,12 @@ Status agent_step(const AgentConfig& config, const AgentState& state, const Agen
                   AgentStepResult& out, AgentState& next);
 
 // The warm-started plan: one local solve (the options' algorithm, kSingle)
-// from `previous` shifted by one step; when that stops short of the
-// first-order conditions and the budget has time left, the default strategy
-// (kAuto, its starts after the warm point) with the rest of the budget, and
-// the better of the two. `previous` empty: the configured strategy from
-// options.initial_controls (kCold).
+// from `previous` shifted by one step, within warm_run_cap evaluations
+// (plans without keep-out constraints; those share the caller's budget).
+// When it is cut at that cap (or fails) and the budget has time and
+// evaluations left, a second solve from zeros with the same cap, and the
+// better of the two (kWarmZeros). `previous` empty: the configured strategy
+// from options.initial_controls (kCold).
 Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
                  const Objective& objective, const PlanOptions& options,
                  const Eigen::MatrixXd& previous, std::optional<double> budget_ms,
