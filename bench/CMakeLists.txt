@@ -5,11 +5,11 @@ target_link_libraries(efeplan-bench-planner PRIVATE efeplan::planner benchmark::
 add_executable(efeplan-plan-quality plan_quality/main.cpp)
 target_link_libraries(efeplan-plan-quality PRIVATE efeplan::planner NLopt::nlopt_cxx efeplan::warnings)
 
-# One agent step in-process (filter + warm-started plan) and the store's
-# write of it.
+# One agent step in-process (filter + warm-started plan), its JSON and the
+# store's write of it.
 add_executable(efeplan-bench-agents bench_agents.cpp)
-target_link_libraries(efeplan-bench-agents PRIVATE efeplan::planner efeplan::server_core
-  benchmark::benchmark efeplan::warnings)
+target_link_libraries(efeplan-bench-agents PRIVATE efeplan::planner efeplan::api
+  efeplan::server_core benchmark::benchmark efeplan::warnings)
 
 # The agents' HTTP load client (bench/agents/run.sh).
 if(TARGET efeplan::server)

@@ -18,6 +18,8 @@
 #include <vector>
 
 #include "efeplan/agent.hpp"
+#include "efeplan/api/agents.hpp"
+#include "efeplan/api/api.hpp"
 #include "efeplan/planner.hpp"
 #include "efeplan/presets.hpp"
 #include "efeplan/rng.hpp"
@@ -166,6 +168,45 @@ void BM_AgentLongLoop(benchmark::State& st) {
   st.counters["uncapped_worse_by_1_per_1000"] = static_cast<double>(uncapped_worse) * per;
 }
 BENCHMARK(BM_AgentLongLoop)->Arg(4000)->Iterations(1)->Unit(benchmark::kMillisecond);
+
+// The JSON of a step in the server (server/src/agents.cpp), on a step of
+// the paper's robot: the request parsed and read, its canonical text
+// hashed (retries), the answer, the history record and the state built and
+// written as text: what a step costs besides the filter, the plan and the
+// store.
+void BM_StepJson(benchmark::State& st) {
+  const char* request = R"({
+   "name": "bench",
+   "model": {"dynamics": {"preset": "double_integrator_2d", "dt": 0.5, "sigma": [0.1, 0.1]},
+             "sensor": {"type": "range_bearing", "station": [0, 0], "R": [[1e-6, 0], [0, 1e-6]]}},
+   "belief": {"mean": [0, -1, 0, 0], "cov": [[0.5,0,0,0],[0,0.5,0,0],[0,0,0.5,0],[0,0,0,0.5]]},
+   "goal": {"state": [0, 1, 0, 0], "cov": [[0.5, 0], [0, 0.5]]},
+   "objective": {"agent": "EFE2", "wrap_angles": false},
+   "horizon": 5, "control_bounds": {"lower": [-1, -1], "upper": [1, 1]},
+   "solver": {"strategy": "single", "algorithm": "LD_LBFGS", "time_limit_ms": 50}})";
+  const api::AgentSpec spec = api::parse_agent(api::json::parse(request), api::Limits{});
+  Robot robot(spec.core);
+  AgentStepInput in;
+  in.observation = robot.observe();
+  AgentStepResult result;
+  AgentState next;
+  if (!agent_step(spec.core, robot.state, in, result, next).ok()) std::abort();
+  const std::string body = R"({"index":1,"observation":[)" + std::to_string((*in.observation)(0)) +
+                           "," + std::to_string((*in.observation)(1)) + "]}";
+  std::size_t bytes = 0;
+  for (auto _ : st) {
+    const api::json j = api::json::parse(body);
+    const api::AgentStepRequest req = api::parse_agent_step(j, spec);
+    const std::string hash = api::sha256_hex(api::dump(j));
+    const std::string answer = api::dump(api::agent_step_json(spec, req, result, next));
+    const std::string record = api::dump(api::agent_step_record(spec, req, result, next));
+    const std::string state = api::dump(api::agent_state_json(next));
+    bytes = answer.size() + record.size() + state.size();
+    benchmark::DoNotOptimize(hash.data());
+  }
+  st.counters["bytes_written"] = static_cast<double>(bytes);
+}
+BENCHMARK(BM_StepJson)->Unit(benchmark::kMicrosecond);
 
 // The plan of the same beliefs without the warm start: kSingle from zeros
 // (the paper) and the default multi-start strategy (kAuto).

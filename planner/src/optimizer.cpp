@@ -864,6 +864,7 @@ MinimizeResult minimize(ObjectiveFunction& f, const std::vector<std::vector<doub
     if (best.have_g) {
       r.have_projected_gradient = true;
       r.projected_gradient_norm = best.pg;
+      r.gradient = best.g;
     }
   }
   SolverStatus status = status_of(best.end);

@@ -125,11 +125,17 @@ Status plan(const Model& model, const Gaussian& belief, const Goal& goal,
   for (int t = 0; t < T; ++t) {
     for (int j = 0; j < du; ++j) out.controls(t, j) = mr.x[idx(t, j)];
   }
-  // The plan's breakdown and gradient (one more evaluation, outside the solver).
-  std::vector<double> g(n);
-  double total = 0.0;
-  st = ev.evaluate(mr.x.data(), g.data(), total);
-  if (!st.ok()) return st;
+  // The plan's gradient: the solver's evaluation at its best point (the
+  // evaluator is deterministic, so it is the one a new evaluation would
+  // give); one more evaluation, outside the solver's count, when the best
+  // point came without it.
+  std::vector<double> g = mr.gradient;
+  if (g.size() != n) {
+    g.assign(n, 0.0);
+    double total = 0.0;
+    st = ev.evaluate(mr.x.data(), g.data(), total);
+    if (!st.ok()) return st;
+  }
   out.gradient.resize(T, du);
   for (int t = 0; t < T; ++t) {
     for (int j = 0; j < du; ++j) out.gradient(t, j) = g[idx(t, j)];

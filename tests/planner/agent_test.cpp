@@ -31,6 +31,17 @@ efeplan::AgentConfig linear_agent() {
 
 Mat dense(const efeplan::StateMat& m) { return Mat(m); }
 
+// The paper's agent (kouw2024: EFE2, T = 5, its solver; ET2 filter).
+efeplan::AgentConfig paper_agent(const efeplan::Scenario& sc) {
+  efeplan::AgentConfig c;
+  c.model = sc.model;
+  c.goal = sc.goal;
+  c.objective = efeplan::presets::kouw2024_agent("EFE2").objective;
+  c.plan = sc.plan;
+  c.filter = efeplan::Approximation::kET2;
+  return c;
+}
+
 TEST(Agent, BeliefEqualsAnExactKalmanFilterWithDroppedMeasurements) {
   const efeplan::AgentConfig c = linear_agent();
   efeplan::Gaussian b0;
@@ -177,12 +188,7 @@ TEST(Agent, ATimeBudgetTooShortAnswersTheShiftedPlan) {
 // needs fewer evaluations in total.
 TEST(Agent, WarmPlanIsNoWorseThanColdOnThePaperSetUp) {
   const efeplan::Scenario sc = efeplan::presets::kouw2024();
-  efeplan::AgentConfig c;
-  c.model = sc.model;
-  c.goal = sc.goal;
-  c.objective = efeplan::presets::kouw2024_agent("EFE2").objective;
-  c.plan = sc.plan;
-  c.filter = efeplan::Approximation::kET2;
+  const efeplan::AgentConfig c = paper_agent(sc);
   efeplan::AgentState state;
   efeplan::PlanResult first;
   ASSERT_TRUE(efeplan::agent_start(c, sc.initial_belief, state, first).ok());
@@ -227,12 +233,7 @@ TEST(Agent, WarmPlanIsNoWorseThanColdOnThePaperSetUp) {
 // again from zeros and keeps that plan, which the default multi-start
 // strategy (an independent search) confirms is the best one found.
 TEST(Agent, AWarmSolveTrappedAgainstTheBearingJumpIsCutAndTheSolveFromZerosWins) {
-  const efeplan::Scenario sc = efeplan::presets::kouw2024();
-  efeplan::AgentConfig c;
-  c.model = sc.model;
-  c.goal = sc.goal;
-  c.objective = efeplan::presets::kouw2024_agent("EFE2").objective;
-  c.plan = sc.plan;
+  efeplan::AgentConfig c = paper_agent(efeplan::presets::kouw2024());
   c.plan.solver.time_limit_ms = 0;
   ASSERT_EQ(c.plan.solver.strategy, efeplan::Strategy::kSingle);
   ASSERT_FALSE(c.objective.wrap_angles);

@@ -120,6 +120,7 @@ struct MinimizeResult {
   // The projected gradient's largest component at x, when the gradient is known.
   bool have_projected_gradient = false;
   double projected_gradient_norm = 0;
+  std::vector<double> gradient;   // f's gradient at x, from the same evaluation (when known)
   double gradient_tolerance = 0;  // the absolute tolerance it was held to
   Curvature curvature = Curvature::kNotChecked;
   double min_curvature = 0;       // the smallest Ritz value found, when checked
