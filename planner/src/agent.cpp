@@ -160,6 +160,7 @@ Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
     return st2;
   }
   strategy = WarmStrategy::kWarmZeros;
+  const bool cold_settled = settled(cold.solver_status);
   if (!warm_ok || cold.efe.total < out.efe.total) {
     const int evaluations = spent;
     out = std::move(cold);
@@ -172,9 +173,13 @@ Status plan_warm(const Model& model, const Gaussian& belief, const Goal& goal,
   if (out.solver_status == SolverStatus::kMaxEvaluations && out.evaluations < budget_evals) {
     // The plan returned is one cut at the cap, not at the caller's budget.
     out.solver_status = SolverStatus::kStalled;
-    out.solver_message = "neither the solve from the shifted plan nor the one from zeros "
-                         "settled within " + std::to_string(cap) +
-                         " evaluations each; the better plan is returned";
+    out.solver_message =
+        cold_settled
+            ? "the solve from the shifted plan was cut at its cap of " + std::to_string(cap) +
+                  " evaluations; the one from zeros settled at a higher EFE; the lower plan is "
+                  "returned"
+            : "neither the solve from the shifted plan nor the one from zeros settled within " +
+                  std::to_string(cap) + " evaluations each; the lower plan is returned";
   }
   out.time_ms = ms_since(t0);
   return Status::Ok();

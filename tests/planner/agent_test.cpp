@@ -288,6 +288,59 @@ TEST(Agent, AWarmSolveTrappedAgainstTheBearingJumpIsCutAndTheSolveFromZerosWins)
               efeplan::solver_status_name(warm.solver_status), best.evaluations, best.efe.total);
 }
 
+// Another recorded step of that loop (631): the warm solve is cut at its cap
+// while still creeping, the solve from zeros settles, higher. The warm plan
+// is kept, and the report says why it is not a first-order point.
+TEST(Agent, ACappedWarmPlanThatStaysLowerIsKeptAndTheReportSaysWhy) {
+  efeplan::AgentConfig c = paper_agent(efeplan::presets::kouw2024());
+  c.plan.solver.time_limit_ms = 0;
+  efeplan::Gaussian b;
+  b.mean = efeplan::StateVec(4);
+  b.mean << 0.2522641570373744, 1.0270851040293438, -0.9540763102098421, -1.0286368367704275;
+  b.cov = efeplan::StateMat(4, 4);
+  b.cov << 2.4697753478601836e-06, -3.586300166706195e-07, 6.215988310322031e-06,
+      -8.996879585703659e-07, -3.586300166706195e-07, 1.231244058725539e-06,
+      -9.006091708506423e-07, 3.102479149520446e-06, 6.215988310322031e-06,
+      -9.006091708506423e-07, 0.0014762610495803775, -4.15507697922306e-06,
+      -8.996879585703659e-07, 3.102479149520446e-06, -4.15507697922306e-06,
+      0.0014670076958337728;
+  Eigen::MatrixXd previous(5, 2);
+  previous << -1.0, -1.0, 0.8142786958895625, 0.2214646491421349, 0.3813216330070211,
+      -0.32238829564913485, -0.001238209375544207, -0.049177417642701116, 0.0, 0.0;
+  const int cap = efeplan::warm_run_cap(10);
+  // The two solves on their own: from the shifted plan, cut at the cap; from
+  // zeros, settled above it.
+  efeplan::PlanOptions shifted = c.plan;
+  shifted.initial_controls = efeplan::shift_plan(previous);
+  shifted.solver.max_evaluations = cap;
+  efeplan::PlanResult cut;
+  ASSERT_TRUE(efeplan::plan(c.model, b, c.goal, c.objective, shifted, cut).ok());
+  ASSERT_EQ(cut.solver_status, efeplan::SolverStatus::kMaxEvaluations);
+  efeplan::PlanOptions zeros = c.plan;
+  zeros.solver.max_evaluations = cap;
+  efeplan::PlanResult from_zeros;
+  ASSERT_TRUE(efeplan::plan(c.model, b, c.goal, c.objective, zeros, from_zeros).ok());
+  ASSERT_LT(from_zeros.evaluations, cap);
+  ASSERT_GT(from_zeros.efe.total, cut.efe.total);
+
+  efeplan::PlanResult warm;
+  efeplan::WarmStrategy strategy = efeplan::WarmStrategy::kWarm;
+  ASSERT_TRUE(efeplan::plan_warm(c.model, b, c.goal, c.objective, c.plan, previous, std::nullopt,
+                                 warm, strategy)
+                  .ok());
+  EXPECT_EQ(strategy, efeplan::WarmStrategy::kWarmZeros);
+  EXPECT_EQ(Mat(warm.controls), Mat(cut.controls));
+  EXPECT_EQ(warm.efe.total, cut.efe.total);
+  EXPECT_EQ(warm.evaluations, cut.evaluations + from_zeros.evaluations);
+  EXPECT_EQ(warm.solver_status, efeplan::SolverStatus::kStalled);
+  EXPECT_FALSE(warm.converged());
+  EXPECT_NE(warm.solver_message.find("cut at its cap of 60 evaluations"), std::string::npos)
+      << warm.solver_message;
+  EXPECT_NE(warm.solver_message.find("settled at a higher EFE"), std::string::npos);
+  std::printf("capped warm plan EFE %.6f (%d evaluations), from zeros %.6f (%d)\n",
+              cut.efe.total, cut.evaluations, from_zeros.efe.total, from_zeros.evaluations);
+}
+
 // The caller's evaluation budget below the cap is the caller's: a warm solve
 // that spends it answers max_evaluations, with no second solve.
 TEST(Agent, AWarmStepWithinTheCallersEvaluationBudgetSaysMaxEvaluations) {
