@@ -17,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "agents/paper_agent.hpp"
 #include "efeplan/agent.hpp"
 #include "efeplan/api/agents.hpp"
 #include "efeplan/api/api.hpp"
@@ -175,16 +176,8 @@ BENCHMARK(BM_AgentLongLoop)->Arg(4000)->Iterations(1)->Unit(benchmark::kMillisec
 // written as text: what a step costs besides the filter, the plan and the
 // store.
 void BM_StepJson(benchmark::State& st) {
-  const char* request = R"({
-   "name": "bench",
-   "model": {"dynamics": {"preset": "double_integrator_2d", "dt": 0.5, "sigma": [0.1, 0.1]},
-             "sensor": {"type": "range_bearing", "station": [0, 0], "R": [[1e-6, 0], [0, 1e-6]]}},
-   "belief": {"mean": [0, -1, 0, 0], "cov": [[0.5,0,0,0],[0,0.5,0,0],[0,0,0.5,0],[0,0,0,0.5]]},
-   "goal": {"state": [0, 1, 0, 0], "cov": [[0.5, 0], [0, 0.5]]},
-   "objective": {"agent": "EFE2", "wrap_angles": false},
-   "horizon": 5, "control_bounds": {"lower": [-1, -1], "upper": [1, 1]},
-   "solver": {"strategy": "single", "algorithm": "LD_LBFGS", "time_limit_ms": 50}})";
-  const api::AgentSpec spec = api::parse_agent(api::json::parse(request), api::Limits{});
+  const api::AgentSpec spec =
+      api::parse_agent(api::json::parse(bench::kPaperAgentRequest), api::Limits{});
   Robot robot(spec.core);
   AgentStepInput in;
   in.observation = robot.observe();

@@ -36,6 +36,7 @@
 #include <vector>
 
 #include "efeplan/api/api.hpp"
+#include "paper_agent.hpp"
 // After Eigen (via api.hpp): see server/include/efeplan/server/http.hpp.
 #include <httplib.h>
 
@@ -44,15 +45,7 @@ namespace {
 using efeplan::api::json;
 using Clock = std::chrono::steady_clock;
 
-const char* kAgent = R"({
- "name": "load",
- "model": {"dynamics": {"preset": "double_integrator_2d", "dt": 0.5, "sigma": [0.1, 0.1]},
-           "sensor": {"type": "range_bearing", "station": [0, 0], "R": [[1e-6, 0], [0, 1e-6]]}},
- "belief": {"mean": [0, -1, 0, 0], "cov": [[0.5,0,0,0],[0,0.5,0,0],[0,0,0.5,0],[0,0,0,0.5]]},
- "goal": {"state": [0, 1, 0, 0], "cov": [[0.5, 0], [0, 0.5]]},
- "objective": {"agent": "EFE2", "wrap_angles": false},
- "horizon": 5, "control_bounds": {"lower": [-1, -1], "upper": [1, 1]},
- "solver": {"strategy": "single", "algorithm": "LD_LBFGS", "time_limit_ms": 50}})";
+const char* const kAgent = efeplan::bench::kPaperAgentRequest;
 
 // One agent's robot: the paper's double integrator (dt 0.5), noise drawn
 // here; its control is the agent's last answer.

@@ -4,6 +4,8 @@
 // warm-started plan against a cold one on the paper's set-up.
 #include "test_support.hpp"
 
+#include <array>
+
 #include "efeplan/agent.hpp"
 #include "efeplan/presets.hpp"
 #include "efeplan/rng.hpp"
@@ -27,6 +29,21 @@ efeplan::AgentConfig linear_agent() {
   c.plan.solver.time_limit_ms = 0;  // deterministic: the evaluation budget bounds the work
   c.filter = efeplan::Approximation::kET2;
   return c;
+}
+
+// A recorded step of a long closed loop: the posterior (mean, covariance by
+// rows) and the previous plan (5 x 2, by rows).
+struct RecordedStep {
+  efeplan::Gaussian belief;
+  Eigen::MatrixXd previous;
+};
+RecordedStep recorded_step(const std::array<double, 4>& mean, const std::array<double, 16>& cov,
+                           const std::array<double, 10>& previous) {
+  RecordedStep r;
+  r.belief.mean = Eigen::Map<const Eigen::Vector4d>(mean.data());
+  r.belief.cov = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(cov.data());
+  r.previous = Eigen::Map<const Eigen::Matrix<double, 5, 2, Eigen::RowMajor>>(previous.data());
+  return r;
 }
 
 Mat dense(const efeplan::StateMat& m) { return Mat(m); }
@@ -237,19 +254,18 @@ TEST(Agent, AWarmSolveTrappedAgainstTheBearingJumpIsCutAndTheSolveFromZerosWins)
   c.plan.solver.time_limit_ms = 0;
   ASSERT_EQ(c.plan.solver.strategy, efeplan::Strategy::kSingle);
   ASSERT_FALSE(c.objective.wrap_angles);
-  efeplan::Gaussian b;
-  b.mean = efeplan::StateVec(4);
-  b.mean << 0.3513756840607233, 1.464208205111129, -0.4962007185235654, -0.8013605956971261;
-  b.cov = efeplan::StateMat(4, 4);
-  b.cov << 3.4323168218388723e-06, -7.943760631041896e-07, 8.62072533026628e-06,
-      -1.9999737639983826e-06, -7.943760631041896e-07, 1.357527868089489e-06,
-      -1.9939674647529733e-06, 3.4229722394694577e-06, 8.62072533026628e-06,
-      -1.9939674647529733e-06, 0.001486146836816809, -6.279991591500567e-06,
-      -1.9999737639983826e-06, 3.4229722394694577e-06, -6.279991591500567e-06,
-      0.0014658970212136592;
-  Eigen::MatrixXd previous(5, 2);
-  previous << -1.0, -1.0, -1.0, -0.8555483238107557, -0.8534721295347522, 1.0, 1.0,
-      -0.12740185698958204, 0.0, 0.0;
+  const RecordedStep rec = recorded_step(
+      {0.3513756840607233, 1.464208205111129, -0.4962007185235654, -0.8013605956971261},
+      {3.4323168218388723e-06, -7.943760631041896e-07, 8.62072533026628e-06,
+       -1.9999737639983826e-06, -7.943760631041896e-07, 1.357527868089489e-06,
+       -1.9939674647529733e-06, 3.4229722394694577e-06, 8.62072533026628e-06,
+       -1.9939674647529733e-06, 0.001486146836816809, -6.279991591500567e-06,
+       -1.9999737639983826e-06, 3.4229722394694577e-06, -6.279991591500567e-06,
+       0.0014658970212136592},
+      {-1.0, -1.0, -1.0, -0.8555483238107557, -0.8534721295347522, 1.0, 1.0, -0.12740185698958204,
+       0.0, 0.0});
+  const efeplan::Gaussian& b = rec.belief;
+  const Eigen::MatrixXd& previous = rec.previous;
   const int cap = efeplan::warm_run_cap(10);
   ASSERT_EQ(cap, 60);
 
@@ -294,19 +310,17 @@ TEST(Agent, AWarmSolveTrappedAgainstTheBearingJumpIsCutAndTheSolveFromZerosWins)
 TEST(Agent, ACappedWarmPlanThatStaysLowerIsKeptAndTheReportSaysWhy) {
   efeplan::AgentConfig c = paper_agent(efeplan::presets::kouw2024());
   c.plan.solver.time_limit_ms = 0;
-  efeplan::Gaussian b;
-  b.mean = efeplan::StateVec(4);
-  b.mean << 0.2522641570373744, 1.0270851040293438, -0.9540763102098421, -1.0286368367704275;
-  b.cov = efeplan::StateMat(4, 4);
-  b.cov << 2.4697753478601836e-06, -3.586300166706195e-07, 6.215988310322031e-06,
-      -8.996879585703659e-07, -3.586300166706195e-07, 1.231244058725539e-06,
-      -9.006091708506423e-07, 3.102479149520446e-06, 6.215988310322031e-06,
-      -9.006091708506423e-07, 0.0014762610495803775, -4.15507697922306e-06,
-      -8.996879585703659e-07, 3.102479149520446e-06, -4.15507697922306e-06,
-      0.0014670076958337728;
-  Eigen::MatrixXd previous(5, 2);
-  previous << -1.0, -1.0, 0.8142786958895625, 0.2214646491421349, 0.3813216330070211,
-      -0.32238829564913485, -0.001238209375544207, -0.049177417642701116, 0.0, 0.0;
+  const RecordedStep rec = recorded_step(
+      {0.2522641570373744, 1.0270851040293438, -0.9540763102098421, -1.0286368367704275},
+      {2.4697753478601836e-06, -3.586300166706195e-07, 6.215988310322031e-06,
+       -8.996879585703659e-07, -3.586300166706195e-07, 1.231244058725539e-06,
+       -9.006091708506423e-07, 3.102479149520446e-06, 6.215988310322031e-06, -9.006091708506423e-07,
+       0.0014762610495803775, -4.15507697922306e-06, -8.996879585703659e-07, 3.102479149520446e-06,
+       -4.15507697922306e-06, 0.0014670076958337728},
+      {-1.0, -1.0, 0.8142786958895625, 0.2214646491421349, 0.3813216330070211, -0.32238829564913485,
+       -0.001238209375544207, -0.049177417642701116, 0.0, 0.0});
+  const efeplan::Gaussian& b = rec.belief;
+  const Eigen::MatrixXd& previous = rec.previous;
   const int cap = efeplan::warm_run_cap(10);
   // The two solves on their own: from the shifted plan, cut at the cap; from
   // zeros, settled above it.
