@@ -170,34 +170,62 @@ void BM_AgentLongLoop(benchmark::State& st) {
 }
 BENCHMARK(BM_AgentLongLoop)->Arg(4000)->Iterations(1)->Unit(benchmark::kMillisecond);
 
-// The JSON of a step in the server (server/src/agents.cpp), on a step of
-// the paper's robot: the request parsed and read, its canonical text
-// hashed (retries), the answer, the history record and the state built and
-// written as text: what a step costs besides the filter, the plan and the
-// store.
-void BM_StepJson(benchmark::State& st) {
-  const api::AgentSpec spec =
-      api::parse_agent(api::json::parse(bench::kPaperAgentRequest), api::Limits{});
-  Robot robot(spec.core);
-  AgentStepInput in;
-  in.observation = robot.observe();
+// One step of the paper's robot from its first belief, as the server has
+// it: the spec, the request body, the step's result and next state.
+struct PaperStep {
+  api::AgentSpec spec;
+  std::string body;
   AgentStepResult result;
   AgentState next;
-  if (!agent_step(spec.core, robot.state, in, result, next).ok()) std::abort();
-  const std::string body = R"({"index":1,"observation":[)" + std::to_string((*in.observation)(0)) +
-                           "," + std::to_string((*in.observation)(1)) + "]}";
-  std::size_t bytes = 0;
+};
+
+PaperStep paper_step() {
+  PaperStep p{
+      api::parse_agent(api::json::parse(bench::kPaperAgentRequest), api::Limits{}), {}, {}, {}};
+  Robot robot(p.spec.core);
+  AgentStepInput in;
+  in.observation = robot.observe();
+  if (!agent_step(p.spec.core, robot.state, in, p.result, p.next).ok()) std::abort();
+  p.body = R"({"index":1,"observation":[)" + std::to_string((*in.observation)(0)) + "," +
+           std::to_string((*in.observation)(1)) + "]}";
+  return p;
+}
+
+// The row the server stores for that step (server/src/agents.cpp).
+server::AgentStepRecord paper_step_row() {
+  const PaperStep p = paper_step();
+  const api::json j = api::json::parse(p.body);
+  const api::AgentStepRequest req = api::parse_agent_step(j, p.spec);
+  server::AgentStepRecord row;
+  row.request_hash = api::sha256_hex(api::dump(j));
+  row.response = api::agent_stored(api::agent_step_json(p.spec, req, p.result, p.next));
+  row.record = api::agent_stored(api::agent_step_record(p.spec, req, p.result, p.next));
+  return row;
+}
+
+// The JSON of a step in the server (server/src/agents.cpp), on a step of
+// the paper's robot: the request parsed and read, its canonical text
+// hashed (retries), the answer built and written as text and, with the
+// history record, encoded for the store (api::agent_stored): what a step
+// costs besides the filter, the plan and the store.
+void BM_StepJson(benchmark::State& st) {
+  const PaperStep p = paper_step();
+  std::size_t text_bytes = 0, stored_bytes = 0;
   for (auto _ : st) {
-    const api::json j = api::json::parse(body);
-    const api::AgentStepRequest req = api::parse_agent_step(j, spec);
+    const api::json j = api::json::parse(p.body);
+    const api::AgentStepRequest req = api::parse_agent_step(j, p.spec);
     const std::string hash = api::sha256_hex(api::dump(j));
-    const std::string answer = api::dump(api::agent_step_json(spec, req, result, next));
-    const std::string record = api::dump(api::agent_step_record(spec, req, result, next));
-    const std::string state = api::dump(api::agent_state_json(next));
-    bytes = answer.size() + record.size() + state.size();
+    const api::json answer = api::agent_step_json(p.spec, req, p.result, p.next);
+    const std::string text = api::dump(answer);
+    const std::string response = api::agent_stored(answer);
+    const std::string record =
+        api::agent_stored(api::agent_step_record(p.spec, req, p.result, p.next));
+    text_bytes = text.size();
+    stored_bytes = hash.size() + response.size() + record.size();
     benchmark::DoNotOptimize(hash.data());
   }
-  st.counters["bytes_written"] = static_cast<double>(bytes);
+  st.counters["answer_bytes"] = static_cast<double>(text_bytes);
+  st.counters["stored_bytes"] = static_cast<double>(stored_bytes);
 }
 BENCHMARK(BM_StepJson)->Unit(benchmark::kMicrosecond);
 
@@ -234,9 +262,8 @@ void BM_ColdPlanAuto(benchmark::State& st) { plan_cold(st, Strategy::kAuto); }
 BENCHMARK(BM_ColdPlanSingle)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ColdPlanAuto)->Unit(benchmark::kMicrosecond);
 
-// The store's part of a step: one transaction with the step row (a ~3 KB
-// record and a ~400 B answer, the sizes of a paper step) and the agent's
-// state.
+// The store's part of a step: one transaction with the step row (a paper
+// step's hash, answer and record as the server stores them).
 void BM_StoreAgentStep(benchmark::State& st) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() / ("efeplan-bench-agents-" + std::to_string(getpid()));
@@ -247,17 +274,13 @@ void BM_StoreAgentStep(benchmark::State& st) {
     a.id = "a";
     a.name = "bench";
     a.config = "{}";
-    a.state = std::string(600, 's');
-    server::AgentStepRecord s0;
-    s0.response = std::string(400, 'r');
-    s0.record = std::string(3000, 'x');
-    s0.request_hash = std::string(64, 'h');
+    const server::AgentStepRecord s0 = paper_step_row();
     if (!store.create_agent(a, s0, 0)) std::abort();
     int64_t index = 0;
     for (auto _ : st) {
       server::AgentStepRecord s = s0;
       s.index = index + 1;
-      if (store.record_agent_step("a", index, a.state, s, 10000) != server::AgentWrite::kStored) {
+      if (store.record_agent_step("a", index, s, 10000) != server::AgentWrite::kStored) {
         std::abort();
       }
       ++index;
@@ -286,17 +309,13 @@ void BM_StoreAgentStepPaced(benchmark::State& st) {
     a.id = "a";
     a.name = "bench";
     a.config = "{}";
-    a.state = std::string(560, 's');
-    server::AgentStepRecord s0;
-    s0.response = std::string(500, 'r');
-    s0.record = std::string(3200, 'x');
-    s0.request_hash = std::string(64, 'h');
+    const server::AgentStepRecord s0 = paper_step_row();
     if (!store.create_agent(a, s0, 0)) std::abort();
     for (int64_t index = 0; index < 4000; ++index) {
       server::AgentStepRecord s = s0;
       s.index = index + 1;
       const auto t0 = std::chrono::steady_clock::now();
-      if (store.record_agent_step("a", index, a.state, s, 0) != server::AgentWrite::kStored) {
+      if (store.record_agent_step("a", index, s, 0) != server::AgentWrite::kStored) {
         std::abort();
       }
       ms.push_back(

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -268,6 +269,42 @@ AgentState agent_state_from_json(const json& j) {
   s.control = j.at("control").get<ControlVec>();
   s.plan = j.at("plan").get<Eigen::MatrixXd>();
   return s;
+}
+
+AgentState agent_state_from_record(const json& record) {
+  AgentState s;
+  s.index = record.at("index").get<int64_t>();
+  s.belief.mean = record.at("belief").at("mean").get<StateVec>();
+  s.belief.cov = record.at("belief").at("cov").get<StateMat>();
+  s.control = record.at("control").get<ControlVec>();
+  s.plan = record.at("plan").at("controls").get<Eigen::MatrixXd>();
+  return s;
+}
+
+namespace {
+
+// JSON text starts with '{' (every stored value is an object); CBOR's map
+// headers are 0xa0-0xbf.
+bool stored_as_text(const std::string& stored) { return !stored.empty() && stored[0] == '{'; }
+
+}  // namespace
+
+std::string agent_stored(const json& value) {
+  if (detail::has_non_finite(value)) {
+    throw std::logic_error("non-finite number in a stored agent value");
+  }
+  std::string out;
+  json::to_cbor(value, out);
+  return out;
+}
+
+json agent_stored_json(const std::string& stored) {
+  return stored_as_text(stored) ? json::parse(stored) : json::from_cbor(stored);
+}
+
+std::string agent_stored_text(const std::string& stored) {
+  if (stored_as_text(stored)) return stored;
+  return dump(json::from_cbor(stored));
 }
 
 json agent_created_json(const AgentSpec& spec, const AgentState& state, const PlanResult& plan) {

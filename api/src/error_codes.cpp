@@ -29,6 +29,8 @@ const std::vector<ErrorCode>& error_codes() {
                               "repeats the last index with another body; the message gives the "
                               "current index"},
       {"too_many_agents", 409, "the store holds --max-agents agents; delete one first"},
+      {"index_exhausted", 409, "the agent has taken 4294967295 steps, the most the stores "
+                               "number; create a new agent from its belief"},
       {"method_not_allowed", 405, "the route exists without this method (Allow lists them)"},
       // The front door's limits on a request.
       {"request_timeout", 408, "the request's head or body did not arrive in time"},

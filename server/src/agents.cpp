@@ -47,11 +47,12 @@ std::string AgentService::new_id() {
 bool AgentService::load(const std::string& id, Entry& e) const {
   const auto rec = store_.get_agent(id);
   if (!rec) return false;
-  e.spec = api::agent_from_config(json::parse(rec->config), options_.limits);
-  e.state = api::agent_state_from_json(json::parse(rec->state));
   const auto last = store_.agent_step(id, rec->index);
-  e.last_hash = last ? last->request_hash : std::string();
-  e.last_response = last ? last->response : std::string();
+  if (!last) return false;  // deleted between the two reads
+  e.spec = api::agent_from_config(json::parse(rec->config), options_.limits);
+  e.state = api::agent_state_from_record(api::agent_stored_json(last->record));
+  e.last_hash = last->request_hash;
+  e.last_response = api::agent_stored_text(last->response);
   e.gone = false;
   return true;
 }
@@ -91,12 +92,11 @@ std::string AgentService::create(const json& request, std::string& id) {
   row.name = spec.name;
   row.config = api::dump(spec.config);
   row.index = 0;
-  row.state = api::dump(api::agent_state_json(state));
   AgentStepRecord step0;
   step0.index = 0;
   step0.request_hash = request_hash(request);
-  step0.response = text;
-  step0.record = api::dump(api::agent_created_record(spec, state, plan));
+  step0.response = api::agent_stored(answer);
+  step0.record = api::agent_stored(api::agent_created_record(spec, state, plan));
   if (!store_.create_agent(row, step0, options_.max_agents)) {
     throw ApiError(409, "too_many_agents",
                    "this server's store holds " + std::to_string(options_.max_agents) +
@@ -145,20 +145,24 @@ std::string AgentService::step(const std::string& id, const json& request) {
       }
       index_conflict(e->state.index, "index " + std::to_string(*in.index) + " does not follow");
     }
+    if (e->state.index >= kMaxAgentIndex) {
+      throw ApiError(409, "index_exhausted",
+                     "the agent has taken " + std::to_string(e->state.index) +
+                         " steps, the most an agent takes; create a new one from its belief");
+    }
     AgentStepResult result;
     AgentState next;
     if (const Status st = agent_step(e->spec.core, e->state, in.input, result, next); !st.ok()) {
       api::agent_step_failure(st, result.plan, in);
     }
-    const std::string text = api::dump(api::agent_step_json(e->spec, in, result, next));
+    const json answer = api::agent_step_json(e->spec, in, result, next);
+    std::string text = api::dump(answer);
     AgentStepRecord row;
     row.index = next.index;
     row.request_hash = hash;
-    row.response = text;
-    row.record = api::dump(api::agent_step_record(e->spec, in, result, next));
-    const AgentWrite w = store_.record_agent_step(id, e->state.index,
-                                                  api::dump(api::agent_state_json(next)), row,
-                                                  options_.max_steps);
+    row.response = api::agent_stored(answer);
+    row.record = api::agent_stored(api::agent_step_record(e->spec, in, result, next));
+    const AgentWrite w = store_.record_agent_step(id, e->state.index, row, options_.max_steps);
     if (w == AgentWrite::kStored) {
       e->state = std::move(next);
       e->last_hash = hash;
@@ -177,7 +181,10 @@ std::string AgentService::step(const std::string& id, const json& request) {
 json AgentService::get(const std::string& id) const {
   const auto rec = store_.get_agent(id);
   if (!rec) not_found(id);
-  const json state = json::parse(rec->state);
+  const auto last = store_.agent_step(id, rec->index);
+  if (!last) not_found(id);  // deleted between the two reads
+  const json state =
+      api::agent_state_json(api::agent_state_from_record(api::agent_stored_json(last->record)));
   json out = json::object();
   out["id"] = rec->id;
   out["name"] = rec->name;
@@ -220,7 +227,7 @@ std::string AgentService::history(const std::string& id, int limit, int offset) 
   const auto rec = store_.get_agent(id);
   if (!rec) not_found(id);
   const auto steps = store_.agent_steps(id, limit, offset);
-  // The records are stored JSON objects: spliced, not parsed.
+  // The records' JSON texts are spliced.
   std::string text = "{\"id\":" + json(id).dump() + ",\"index\":" + std::to_string(rec->index) +
                      ",\"limit\":" + std::to_string(limit) + ",\"offset\":" +
                      std::to_string(offset) + ",\"total\":" + std::to_string(rec->steps_stored) +
@@ -230,7 +237,7 @@ std::string AgentService::history(const std::string& id, int limit, int offset) 
   text += ",\"steps\":[";
   for (std::size_t i = 0; i < steps.size(); ++i) {
     if (i > 0) text += ',';
-    text += steps[i].record;
+    text += api::agent_stored_text(steps[i].record);
   }
   text += "]}";
   return text;

@@ -8,6 +8,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <optional>
+#include <stdexcept>
+#include <string>
 #include <string_view>
 #include <thread>
 #include <type_traits>
@@ -104,10 +106,21 @@ constexpr const char* kMigration3[] = {
     "  PRIMARY KEY (agent_seq, idx))",
 };
 
+constexpr const char* kMigration4[] = {
+    // The state is in the last step's record (see store.cpp's migration 4);
+    // idx and updated_at stay: the conditional UPDATE on idx is how racing
+    // servers decide. Answers and records are CBOR (api::agent_stored);
+    // older rows' JSON text becomes its UTF-8 bytes, read as it is.
+    "ALTER TABLE agents DROP COLUMN state",
+    "ALTER TABLE agent_steps ALTER COLUMN response TYPE BYTEA USING convert_to(response, 'UTF8'), "
+    "ALTER COLUMN record TYPE BYTEA USING convert_to(record, 'UTF8')",
+};
+
 constexpr Migration kMigrations[] = {
     {kMigration1, std::size(kMigration1)},
     {kMigration2, std::size(kMigration2)},
     {kMigration3, std::size(kMigration3)},
+    {kMigration4, std::size(kMigration4)},
 };
 static_assert(std::size(kMigrations) == kSchemaVersion);
 
@@ -710,16 +723,18 @@ bool PgStore::create_agent(const AgentRecord& agent, const AgentStepRecord& firs
       if (run(c, "SELECT COUNT(*) FROM agents").i64(0, 0) >= max_agents) return false;
     }
     PgResult r = run(c,
-                     "INSERT INTO agents (id, name, config, idx, state, created_at, updated_at) "
-                     "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ", " EFEPLAN_DBNOW
-                     ") RETURNING seq",
-                     {text(agent.id), bytes(agent.name), text(agent.config), num(agent.index),
-                      text(agent.state)});
+                     "INSERT INTO agents (id, name, config, idx, created_at, updated_at) "
+                     "VALUES ($1, $2, $3, $4, " EFEPLAN_DBNOW ", " EFEPLAN_DBNOW ") RETURNING seq",
+                     {text(agent.id), bytes(agent.name), text(agent.config), num(agent.index)});
+    if (r.i64(0, 0) > kMaxAgentSeq) {  // the transaction is rolled back
+      throw PgFailure{"the store has numbered " + std::to_string(kMaxAgentSeq) + " agents", "",
+                      false};
+    }
     run(c,
         "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
         "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ")",
-        {num(r.i64(0, 0)), num(first.index), text(first.request_hash), text(first.response),
-         text(first.record)});
+        {num(r.i64(0, 0)), num(first.index), text(first.request_hash), bytes(first.response),
+         bytes(first.record)});
     return true;
   });
   if (stored) disk_full_ = false;
@@ -727,13 +742,16 @@ bool PgStore::create_agent(const AgentRecord& agent, const AgentStepRecord& firs
 }
 
 AgentWrite PgStore::record_agent_step(const std::string& id, int64_t expected_index,
-                                      const std::string& state, const AgentStepRecord& step,
-                                      int64_t max_steps) {
+                                      const AgentStepRecord& step, int64_t max_steps) {
+  if (step.index > kMaxAgentIndex) {
+    throw std::invalid_argument("agent step index " + std::to_string(step.index) +
+                                " beyond the stores' limit");
+  }
   return transact([&](PgConnection& c) {
     PgResult r = run(c,
-                     "UPDATE agents SET idx = $1, state = $2, updated_at = " EFEPLAN_DBNOW
-                     " WHERE id = $3 AND idx = $4 RETURNING seq",
-                     {num(step.index), text(state), text(id), num(expected_index)});
+                     "UPDATE agents SET idx = $1, updated_at = " EFEPLAN_DBNOW
+                     " WHERE id = $2 AND idx = $3 RETURNING seq",
+                     {num(step.index), text(id), num(expected_index)});
     if (r.rows() == 0) {
       return run(c, "SELECT 1 FROM agents WHERE id = $1", {text(id)}).rows() > 0
                  ? AgentWrite::kConflict
@@ -743,11 +761,14 @@ AgentWrite PgStore::record_agent_step(const std::string& id, int64_t expected_in
     run(c,
         "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
         "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ")",
-        {num(seq), num(step.index), text(step.request_hash), text(step.response),
-         text(step.record)});
-    if (max_steps > 0 && step.index >= max_steps) {
-      run(c, "DELETE FROM agent_steps WHERE agent_seq = $1 AND idx <= $2",
-          {num(seq), num(step.index - max_steps)});
+        {num(seq), num(step.index), text(step.request_hash), bytes(step.response),
+         bytes(step.record)});
+    if (max_steps > 0 && step.index >= max_steps) {  // else all its steps fit
+      const int64_t first =
+          run(c, "SELECT MIN(idx) FROM agent_steps WHERE agent_seq = $1", {num(seq)}).i64(0, 0);
+      if (const int64_t upto = prune_through(first, step.index, max_steps); upto >= 0) {
+        run(c, "DELETE FROM agent_steps WHERE agent_seq = $1 AND idx <= $2", {num(seq), num(upto)});
+      }
     }
     return AgentWrite::kStored;
   });
@@ -755,18 +776,16 @@ AgentWrite PgStore::record_agent_step(const std::string& id, int64_t expected_in
 
 namespace {
 
+// Columns: id, name, config, index, steps stored, created, updated.
 AgentRecord read_agent(const PgResult& r, int row, bool full) {
   AgentRecord a;
   a.id = r.str(row, 0);
   a.name = r.bytea(row, 1);
-  if (full) {
-    a.config = r.str(row, 2);
-    a.state = r.str(row, 4);
-  }
+  if (full) a.config = r.str(row, 2);
   a.index = r.i64(row, 3);
-  a.steps_stored = r.i64(row, 5);
-  a.created_ms = r.i64(row, 6);
-  a.updated_ms = r.i64(row, 7);
+  a.steps_stored = r.i64(row, 4);
+  a.created_ms = r.i64(row, 5);
+  a.updated_ms = r.i64(row, 6);
   return a;
 }
 
@@ -774,8 +793,8 @@ AgentStepRecord read_agent_step(const PgResult& r, int row) {
   AgentStepRecord s;
   s.index = r.i64(row, 0);
   s.request_hash = r.str(row, 1);
-  s.response = r.str(row, 2);
-  s.record = r.str(row, 3);
+  s.response = r.bytea(row, 2);
+  s.record = r.bytea(row, 3);
   s.created_ms = r.i64(row, 4);
   return s;
 }
@@ -785,7 +804,7 @@ AgentStepRecord read_agent_step(const PgResult& r, int row) {
 std::optional<AgentRecord> PgStore::get_agent(const std::string& id) const {
   return transact([&](PgConnection& c) -> std::optional<AgentRecord> {
     PgResult r = run(c,
-                     "SELECT a.id, a.name, a.config, a.idx, a.state, (SELECT COUNT(*) FROM "
+                     "SELECT a.id, a.name, a.config, a.idx, (SELECT COUNT(*) FROM "
                      "agent_steps s WHERE s.agent_seq = a.seq), a.created_at, a.updated_at "
                      "FROM agents a WHERE a.id = $1",
                      {text(id)});
@@ -797,7 +816,7 @@ std::optional<AgentRecord> PgStore::get_agent(const std::string& id) const {
 std::vector<AgentRecord> PgStore::list_agents(int limit, int offset) const {
   return transact([&](PgConnection& c) {
     PgResult r = run(c,
-                     "SELECT a.id, a.name, '', a.idx, '', (SELECT COUNT(*) FROM agent_steps s "
+                     "SELECT a.id, a.name, '', a.idx, (SELECT COUNT(*) FROM agent_steps s "
                      "WHERE s.agent_seq = a.seq), a.created_at, a.updated_at FROM agents a "
                      "ORDER BY a.seq DESC LIMIT $1 OFFSET $2",
                      {limit < 0 ? null_param() : num(limit), num(offset)});

@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <stdexcept>
+#include <string>
 #include <string_view>
 #include <unordered_map>
 #include <utility>
@@ -114,10 +116,37 @@ constexpr const char* kMigration3[] = {
     "  PRIMARY KEY (agent_seq, idx))",
 };
 
+constexpr const char* kMigration4[] = {
+    // A step writes one row: its step row. The agent's index is its last
+    // step's, its state is in that step's record
+    // (api::agent_state_from_record) and its update time is that step's;
+    // the agents row is written once.
+    "ALTER TABLE agents DROP COLUMN state",
+    "ALTER TABLE agents DROP COLUMN idx",
+    "ALTER TABLE agents DROP COLUMN updated_at",
+    // The steps keyed by the table's own rowid, (agent seq << 32) + idx
+    // (EFEPLAN_STEP_KEY), instead of a (agent_seq, idx) primary key, which
+    // SQLite keeps as a second b-tree that every step wrote too. An agent's
+    // steps are one key range (EFEPLAN_STEPS_OF), removed with the agent
+    // (delete_agent). response and record: CBOR BLOBs (api::agent_stored);
+    // older rows' JSON text is kept and read as it is.
+    "CREATE TABLE agent_steps_by_key ("
+    "  step_key INTEGER PRIMARY KEY,"
+    "  request_hash TEXT NOT NULL,"
+    "  response BLOB NOT NULL,"
+    "  record BLOB NOT NULL,"
+    "  created_at INTEGER NOT NULL)",
+    "INSERT INTO agent_steps_by_key SELECT (agent_seq << 32) + idx, request_hash, response, "
+    "record, created_at FROM agent_steps",
+    "DROP TABLE agent_steps",
+    "ALTER TABLE agent_steps_by_key RENAME TO agent_steps",
+};
+
 constexpr Migration kMigrations[] = {
     {kMigration1, std::size(kMigration1)},
     {kMigration2, std::size(kMigration2)},
     {kMigration3, std::size(kMigration3)},
+    {kMigration4, std::size(kMigration4)},
 };
 static_assert(std::size(kMigrations) == kSchemaVersion);
 
@@ -174,6 +203,10 @@ class Connection {
       check(sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
       return *this;
     }
+    Stmt& bind_blob(int i, std::string_view v) {
+      check(sqlite3_bind_blob(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
+      return *this;
+    }
     Stmt& bind(int i, int64_t v) {
       check(sqlite3_bind_int64(s_, i, v));
       return *this;
@@ -203,6 +236,12 @@ class Connection {
       const auto* p = sqlite3_column_text(s_, col);
       const int n = sqlite3_column_bytes(s_, col);
       return p != nullptr ? std::string(reinterpret_cast<const char*>(p), static_cast<size_t>(n))
+                          : std::string();
+    }
+    [[nodiscard]] std::string blob(int col) const {
+      const auto* p = sqlite3_column_blob(s_, col);
+      const int n = sqlite3_column_bytes(s_, col);
+      return p != nullptr ? std::string(static_cast<const char*>(p), static_cast<size_t>(n))
                           : std::string();
     }
     [[nodiscard]] std::optional<std::string> opt_text(int col) const {
@@ -587,8 +626,8 @@ void SqliteStore::migrate() {
   }
   if (version != kSchemaVersion) {
     // PRAGMA takes no bound parameters; the value is this build's constant.
-    static_assert(kSchemaVersion == 3, "extend the user_version statement below");
-    writer_->exec("PRAGMA user_version = 3");
+    static_assert(kSchemaVersion == 4, "extend the user_version statement below");
+    writer_->exec("PRAGMA user_version = 4");
   }
   txn.commit();
 }
@@ -1003,6 +1042,11 @@ bool SqliteStore::delete_sweep(const std::string& id) {
 
 // ---------------------------------------------------------------- agents
 
+// A step's key and an agent's key range (migration 4): the agent's seq in
+// the high 32 bits, the step's index in the low 32.
+#define EFEPLAN_STEP_KEY(seq, idx) "((" seq ") << 32) + (" idx ")"
+#define EFEPLAN_STEPS_OF(seq) "BETWEEN (" seq ") << 32 AND ((" seq ") << 32) + 4294967295"
+
 bool SqliteStore::create_agent(const AgentRecord& agent, const AgentStepRecord& first,
                                int64_t max_agents) {
   return write(Write::kGrowth, [&] {
@@ -1015,22 +1059,26 @@ bool SqliteStore::create_agent(const AgentRecord& agent, const AgentStepRecord& 
     int64_t seq = 0;
     {
       auto s = writer_->prepare(
-          "INSERT INTO agents (id, name, config, idx, state, created_at, updated_at) "
-          "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?6) RETURNING seq");
-      s.bind(1, agent.id).bind(2, agent.name).bind(3, agent.config).bind(4, agent.index);
-      s.bind(5, agent.state).bind(6, now);
+          "INSERT INTO agents (id, name, config, created_at) VALUES (?1, ?2, ?3, ?4) "
+          "RETURNING seq");
+      s.bind(1, agent.id).bind(2, agent.name).bind(3, agent.config).bind(4, now);
       if (s.step()) seq = s.i64(0);
       s.run();
     }
+    if (seq > kMaxAgentSeq) {  // the transaction is rolled back
+      throw StoreError(path_.string() + " has numbered " + std::to_string(kMaxAgentSeq) +
+                           " agents, all its step keys can tell apart",
+                       SQLITE_FULL);
+    }
     writer_
         ->prepare(
-            "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
-            "VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
+            "INSERT INTO agent_steps (step_key, request_hash, response, record, created_at) "
+            "VALUES (" EFEPLAN_STEP_KEY("?1", "?2") ", ?3, ?4, ?5, ?6)")
         .bind(1, seq)
         .bind(2, first.index)
         .bind(3, first.request_hash)
-        .bind(4, first.response)
-        .bind(5, first.record)
+        .bind_blob(4, first.response)
+        .bind_blob(5, first.record)
         .bind(6, now)
         .run();
     txn.commit();
@@ -1039,40 +1087,47 @@ bool SqliteStore::create_agent(const AgentRecord& agent, const AgentStepRecord& 
 }
 
 AgentWrite SqliteStore::record_agent_step(const std::string& id, int64_t expected_index,
-                                          const std::string& state, const AgentStepRecord& step,
-                                          int64_t max_steps) {
+                                          const AgentStepRecord& step, int64_t max_steps) {
+  if (step.index > kMaxAgentIndex) {
+    throw std::invalid_argument("agent step index " + std::to_string(step.index) +
+                                " beyond the stores' limit");
+  }
   return write(Write::kGrowth, [&] {
     Transaction txn(*writer_);
-    const int64_t now = now_ms();
-    int64_t seq = -1;
+    int64_t seq = -1, last = -1, first = -1;
     {
+      // Reads only: the step's one written row is the insert below (and,
+      // now and then, a pruning), and the transaction (BEGIN IMMEDIATE)
+      // keeps other writers out meanwhile.
       auto s = writer_->prepare(
-          "UPDATE agents SET idx = ?1, state = ?2, updated_at = ?3 WHERE id = ?4 AND idx = ?5 "
-          "RETURNING seq");
-      s.bind(1, step.index).bind(2, state).bind(3, now).bind(4, id).bind(5, expected_index);
-      if (s.step()) seq = s.i64(0);
-      s.run();
+          "SELECT a.seq, (SELECT s.step_key FROM agent_steps s WHERE s.step_key "
+          EFEPLAN_STEPS_OF("a.seq") " ORDER BY s.step_key DESC LIMIT 1) - (a.seq << 32), "
+          "(SELECT s.step_key FROM agent_steps s WHERE s.step_key " EFEPLAN_STEPS_OF("a.seq")
+          " ORDER BY s.step_key LIMIT 1) - (a.seq << 32) FROM agents a WHERE a.id = ?1");
+      s.bind(1, id);
+      if (!s.step()) return AgentWrite::kGone;
+      seq = s.i64(0);
+      last = s.i64(1);
+      first = s.i64(2);
     }
-    if (seq < 0) {
-      auto e = writer_->prepare("SELECT 1 FROM agents WHERE id = ?1");
-      e.bind(1, id);
-      return e.step() ? AgentWrite::kConflict : AgentWrite::kGone;
-    }
+    if (last != expected_index || step.index != expected_index + 1) return AgentWrite::kConflict;
     writer_
         ->prepare(
-            "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
-            "VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
+            "INSERT INTO agent_steps (step_key, request_hash, response, record, created_at) "
+            "VALUES (" EFEPLAN_STEP_KEY("?1", "?2") ", ?3, ?4, ?5, ?6)")
         .bind(1, seq)
         .bind(2, step.index)
         .bind(3, step.request_hash)
-        .bind(4, step.response)
-        .bind(5, step.record)
-        .bind(6, now)
+        .bind_blob(4, step.response)
+        .bind_blob(5, step.record)
+        .bind(6, now_ms())
         .run();
-    if (max_steps > 0 && step.index >= max_steps) {
-      writer_->prepare("DELETE FROM agent_steps WHERE agent_seq = ?1 AND idx <= ?2")
+    if (const int64_t upto = prune_through(first, step.index, max_steps); upto >= 0) {
+      writer_
+          ->prepare("DELETE FROM agent_steps WHERE step_key BETWEEN ?1 << 32 AND " EFEPLAN_STEP_KEY(
+              "?1", "?2"))
           .bind(1, seq)
-          .bind(2, step.index - max_steps)
+          .bind(2, upto)
           .run();
     }
     txn.commit();
@@ -1082,18 +1137,16 @@ AgentWrite SqliteStore::record_agent_step(const std::string& id, int64_t expecte
 
 namespace {
 
+// Columns: id, name, config, index, steps stored, created, updated.
 AgentRecord read_agent(const Stmt& s, bool full) {
   AgentRecord a;
   a.id = s.text(0);
   a.name = s.text(1);
-  if (full) {
-    a.config = s.text(2);
-    a.state = s.text(4);
-  }
+  if (full) a.config = s.text(2);
   a.index = s.i64(3);
-  a.steps_stored = s.i64(5);
-  a.created_ms = s.i64(6);
-  a.updated_ms = s.i64(7);
+  a.steps_stored = s.i64(4);
+  a.created_ms = s.i64(5);
+  a.updated_ms = s.i64(6);
   return a;
 }
 
@@ -1101,20 +1154,27 @@ AgentStepRecord read_agent_step(const Stmt& s) {
   AgentStepRecord r;
   r.index = s.i64(0);
   r.request_hash = s.text(1);
-  r.response = s.text(2);
-  r.record = s.text(3);
+  r.response = s.blob(2);
+  r.record = s.blob(3);
   r.created_ms = s.i64(4);
   return r;
 }
 
 }  // namespace
 
+// An agent's columns as read_agent takes them, from its row (a) and its last
+// step (l): an agent always has one (step 0 at its creation; pruning keeps
+// the newest).
+#define EFEPLAN_AGENT_COLUMNS(config)                                                  \
+  "SELECT a.id, a.name, " config ", l.step_key - (a.seq << 32), "                      \
+  "(SELECT COUNT(*) FROM agent_steps s WHERE s.step_key " EFEPLAN_STEPS_OF("a.seq")    \
+  "), a.created_at, l.created_at FROM agents a JOIN agent_steps l ON l.step_key = "    \
+  "(SELECT m.step_key FROM agent_steps m WHERE m.step_key " EFEPLAN_STEPS_OF("a.seq") \
+  " ORDER BY m.step_key DESC LIMIT 1)"
+
 std::optional<AgentRecord> SqliteStore::get_agent(const std::string& id) const {
   auto c = reader();
-  auto s = c->prepare(
-      "SELECT a.id, a.name, a.config, a.idx, a.state, "
-      "(SELECT COUNT(*) FROM agent_steps s WHERE s.agent_seq = a.seq), a.created_at, "
-      "a.updated_at FROM agents a WHERE a.id = ?1");
+  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS("a.config") " WHERE a.id = ?1");
   s.bind(1, id);
   if (!s.step()) return std::nullopt;
   return read_agent(s, true);
@@ -1122,15 +1182,14 @@ std::optional<AgentRecord> SqliteStore::get_agent(const std::string& id) const {
 
 std::vector<AgentRecord> SqliteStore::list_agents(int limit, int offset) const {
   auto c = reader();
-  auto s = c->prepare(
-      "SELECT a.id, a.name, '', a.idx, '', "
-      "(SELECT COUNT(*) FROM agent_steps s WHERE s.agent_seq = a.seq), a.created_at, "
-      "a.updated_at FROM agents a ORDER BY a.seq DESC LIMIT ?1 OFFSET ?2");
+  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS("''") " ORDER BY a.seq DESC LIMIT ?1 OFFSET ?2");
   s.bind(1, limit).bind(2, offset);
   std::vector<AgentRecord> out;
   while (s.step()) out.push_back(read_agent(s, false));
   return out;
 }
+
+#undef EFEPLAN_AGENT_COLUMNS
 
 int64_t SqliteStore::count_agents() const {
   auto c = reader();
@@ -1141,6 +1200,11 @@ int64_t SqliteStore::count_agents() const {
 bool SqliteStore::delete_agent(const std::string& id) {
   return write(Write::kStatus, [&] {
     Transaction txn(*writer_);
+    writer_
+        ->prepare("DELETE FROM agent_steps WHERE step_key " EFEPLAN_STEPS_OF(
+            "SELECT seq FROM agents WHERE id = ?1"))
+        .bind(1, id)
+        .run();
     writer_->prepare("DELETE FROM agents WHERE id = ?1").bind(1, id).run();
     const bool removed = writer_->changes() > 0;
     txn.commit();
@@ -1148,12 +1212,16 @@ bool SqliteStore::delete_agent(const std::string& id) {
   });
 }
 
+#define EFEPLAN_STEP_COLUMNS                                                                    \
+  "SELECT s.step_key - (a.seq << 32), s.request_hash, s.response, s.record, s.created_at FROM " \
+  "agent_steps s JOIN agents a "
+
 std::optional<AgentStepRecord> SqliteStore::agent_step(const std::string& id,
                                                        int64_t index) const {
+  if (index < 0 || index > kMaxAgentIndex) return std::nullopt;
   auto c = reader();
-  auto s = c->prepare(
-      "SELECT s.idx, s.request_hash, s.response, s.record, s.created_at FROM agent_steps s "
-      "JOIN agents a ON a.seq = s.agent_seq WHERE a.id = ?1 AND s.idx = ?2");
+  auto s = c->prepare(EFEPLAN_STEP_COLUMNS
+                      "ON s.step_key = " EFEPLAN_STEP_KEY("a.seq", "?2") " WHERE a.id = ?1");
   s.bind(1, id).bind(2, index);
   if (!s.step()) return std::nullopt;
   return read_agent_step(s);
@@ -1162,14 +1230,17 @@ std::optional<AgentStepRecord> SqliteStore::agent_step(const std::string& id,
 std::vector<AgentStepRecord> SqliteStore::agent_steps(const std::string& id, int limit,
                                                       int offset) const {
   auto c = reader();
-  auto s = c->prepare(
-      "SELECT s.idx, s.request_hash, s.response, s.record, s.created_at FROM agent_steps s "
-      "JOIN agents a ON a.seq = s.agent_seq WHERE a.id = ?1 ORDER BY s.idx LIMIT ?2 OFFSET ?3");
+  auto s = c->prepare(EFEPLAN_STEP_COLUMNS "ON s.step_key " EFEPLAN_STEPS_OF(
+      "a.seq") " WHERE a.id = ?1 ORDER BY s.step_key LIMIT ?2 OFFSET ?3");
   s.bind(1, id).bind(2, limit).bind(3, offset);
   std::vector<AgentStepRecord> out;
   while (s.step()) out.push_back(read_agent_step(s));
   return out;
 }
+
+#undef EFEPLAN_STEP_COLUMNS
+#undef EFEPLAN_STEPS_OF
+#undef EFEPLAN_STEP_KEY
 
 bool SqliteStore::ping() const {
   try {

@@ -6,7 +6,7 @@ include(GoogleTest)
 add_executable(efeplan_server_unit_tests store_test.cpp queue_test.cpp core_test.cpp
   http_head_test.cpp)
 target_link_libraries(efeplan_server_unit_tests
-  PRIVATE efeplan::server_core SQLite::SQLite3 PkgConfig::LIBPQ GTest::gtest_main efeplan::warnings)
+  PRIVATE efeplan::api efeplan::server_core SQLite::SQLite3 PkgConfig::LIBPQ GTest::gtest_main efeplan::warnings)
 gtest_discover_tests(efeplan_server_unit_tests PROPERTIES LABELS "server" DISCOVERY_TIMEOUT 30)
 
 # efeplan_server_process_tests(<name> <sources>...): GoogleTest executables

@@ -406,8 +406,8 @@ TEST_F(Agents, KillNineAndRestartGoOnFromTheLastAcknowledgedStep) {
   EXPECT_EQ(reference.stop(SIGTERM), 0);
 }
 
-// Past several checkpoints (the store's checkpoint thread: 2,500 steps of
-// about 6 -wal pages each, the thread woken at 4,000 pages) the -wal stays
+// Past several checkpoints (the store's checkpoint thread: 5,000 steps of
+// about 3 -wal pages each, the thread woken at 4,000 pages) the -wal stays
 // bounded, and kill -9 right after the last answer still gives the
 // identical belief and the stored answer for a retry.
 TEST_F(Agents, CheckpointsKeepTheWalBoundedAndKillNineLosesNothing) {
@@ -420,7 +420,7 @@ TEST_F(Agents, CheckpointsKeepTheWalBoundedAndKillNineLosesNothing) {
   {
     auto c = server_->client();
     id = create(c, paper_agent_request());
-    for (int k = 1; k <= 2500; ++k) {
+    for (int k = 1; k <= 5000; ++k) {
       last_request = {{"index", k},
                       {"observation", {1.0 + 0.001 * (k % 50), -1.2 + 0.002 * (k % 30)}}};
       const Reply r = post(c, "/v1/agents/" + id + "/steps", last_request);
@@ -430,18 +430,18 @@ TEST_F(Agents, CheckpointsKeepTheWalBoundedAndKillNineLosesNothing) {
       largest = std::max(largest, fs::file_size(wal, ec));
     }
   }
-  std::printf("[agents] largest -wal over 2,500 steps: %ju bytes\n", largest);
+  std::printf("[agents] largest -wal over 5,000 steps: %ju bytes\n", largest);
   // The mark (4,000 pages) and what arrives while the thread copies; far
-  // below the 2,500 x 6 pages without checkpoints.
+  // below the 5,000 x 3 pages without checkpoints.
   EXPECT_LE(largest, 7000u * (4096u + 24u));
   server_->kill9();
   server_->start();
   auto c = server_->client();
   const Reply agent = get(c, "/v1/agents/" + id);
   ASSERT_EQ(agent.status, 200) << agent.body;
-  EXPECT_EQ(agent.j["index"], 2500);
+  EXPECT_EQ(agent.j["index"], 5000);
   EXPECT_EQ(agent.j["belief"], json::parse(last_body)["belief"]);
-  EXPECT_EQ(agent.j["steps_stored"], 2501);
+  EXPECT_EQ(agent.j["steps_stored"], 5001);
   const Reply retry = post(c, "/v1/agents/" + id + "/steps", last_request);
   EXPECT_EQ(retry.status, 200);
   EXPECT_EQ(retry.body, last_body);

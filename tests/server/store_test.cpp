@@ -4,9 +4,10 @@
 // real PostgreSQL 15 cluster in a temporary folder, skipped with the reason
 // where it cannot start); the claims and leases are PostgreSQL's; the file's
 // space and vacuuming are SQLite's.
+#include "efeplan/server/store.hpp"
+#include "efeplan/api/agents.hpp"
 #include "efeplan/server/pg_store.hpp"
 #include "efeplan/server/sqlite_store.hpp"
-#include "efeplan/server/store.hpp"
 
 #include <gtest/gtest.h>
 #include <sqlite3.h>
@@ -433,7 +434,6 @@ efeplan::server::AgentRecord make_agent(const std::string& id) {
   a.name = "robot " + id;
   a.config = R"({"horizon":5})";
   a.index = 0;
-  a.state = R"({"index":0})";
   return a;
 }
 
@@ -451,22 +451,20 @@ TEST_P(StoreTest, AgentStepsAreConditionalOnTheIndexAndPruned) {
   Store& store = *store_;
   ASSERT_TRUE(store.create_agent(make_agent("a"), make_step(0), 0));
   EXPECT_EQ(store.count_agents(), 1);
-  EXPECT_EQ(store.record_agent_step("a", 0, R"({"index":1})", make_step(1), 3),
-            AgentWrite::kStored);
+  EXPECT_EQ(store.record_agent_step("a", 0, make_step(1), 3), AgentWrite::kStored);
   // A writer that read index 0 too loses: nothing is written.
-  EXPECT_EQ(store.record_agent_step("a", 0, R"({"index":1,"x":1})", make_step(1, "b"), 3),
-            AgentWrite::kConflict);
-  EXPECT_EQ(store.record_agent_step("nobody", 0, "{}", make_step(1), 3), AgentWrite::kGone);
+  EXPECT_EQ(store.record_agent_step("a", 0, make_step(1, "b"), 3), AgentWrite::kConflict);
+  EXPECT_EQ(store.record_agent_step("nobody", 0, make_step(1), 3), AgentWrite::kGone);
   auto a = store.get_agent("a");
   ASSERT_TRUE(a);
   EXPECT_EQ(a->index, 1);
-  EXPECT_EQ(a->state, R"({"index":1})");
+  EXPECT_GE(a->updated_ms, a->created_ms);
   EXPECT_EQ(a->name, "robot a");
   EXPECT_EQ(a->config, R"({"horizon":5})");
   EXPECT_EQ(store.agent_step("a", 1)->response, R"({"index":1})");
   // Past max_steps = 3 the oldest steps go.
   for (int64_t k = 2; k <= 5; ++k) {
-    ASSERT_EQ(store.record_agent_step("a", k - 1, "{}", make_step(k), 3), AgentWrite::kStored);
+    ASSERT_EQ(store.record_agent_step("a", k - 1, make_step(k), 3), AgentWrite::kStored);
   }
   const auto steps = store.agent_steps("a", 100, 0);
   ASSERT_EQ(steps.size(), 3u);
@@ -479,6 +477,36 @@ TEST_P(StoreTest, AgentStepsAreConditionalOnTheIndexAndPruned) {
   EXPECT_FALSE(store.delete_agent("a"));
   EXPECT_FALSE(store.get_agent("a"));
   EXPECT_TRUE(store.agent_steps("a", 100, 0).empty());
+}
+
+// Past max_steps = 128 the oldest go two at a time (prune_through): the
+// stored steps are always the newest 127 or 128, one step in two deletes.
+TEST_P(StoreTest, AgentHistoryIsPrunedInBatchesWithinTheLimit) {
+  using efeplan::server::AgentWrite;
+  Store& store = *store_;
+  ASSERT_TRUE(store.create_agent(make_agent("p"), make_step(0), 0));
+  std::set<int64_t> counts;
+  for (int64_t k = 1; k <= 300; ++k) {
+    ASSERT_EQ(store.record_agent_step("p", k - 1, make_step(k), 128), AgentWrite::kStored);
+    const auto a = store.get_agent("p");
+    ASSERT_TRUE(a);
+    ASSERT_EQ(a->index, k);
+    ASSERT_LE(a->steps_stored, 128) << k;
+    if (k >= 128) {
+      ASSERT_GE(a->steps_stored, 127) << k;
+      counts.insert(a->steps_stored);
+    }
+    const auto oldest = store.agent_steps("p", 1, 0);
+    ASSERT_EQ(oldest.size(), 1u);
+    ASSERT_EQ(oldest[0].index, k - a->steps_stored + 1) << k;  // no gap
+  }
+  EXPECT_EQ(counts, (std::set<int64_t>{127, 128}));
+  EXPECT_EQ(efeplan::server::prune_through(0, 127, 128), -1);
+  EXPECT_EQ(efeplan::server::prune_through(0, 128, 128), 1);
+  EXPECT_EQ(efeplan::server::prune_through(5, 132, 128), -1);
+  EXPECT_EQ(efeplan::server::prune_through(0, 3, 3), 0);
+  EXPECT_EQ(efeplan::server::prune_through(0, 20000, 10000), 10155);
+  EXPECT_EQ(efeplan::server::prune_through(0, 5, 0), -1);
 }
 
 TEST_P(StoreTest, AgentLimitAndListing) {
@@ -505,7 +533,7 @@ TEST_P(StoreTest, RacingAgentWritersOneWinsPerIndex) {
     std::vector<std::thread> threads;
     for (int t = 0; t < kThreads; ++t) {
       threads.emplace_back([&, t, k] {
-        const auto w = store.record_agent_step("r", k - 1, "{}", make_step(k, std::to_string(t)), 0);
+        const auto w = store.record_agent_step("r", k - 1, make_step(k, std::to_string(t)), 0);
         if (w == AgentWrite::kStored) ++wins;
         if (w == AgentWrite::kConflict) ++conflicts;
       });
@@ -759,9 +787,7 @@ TEST(SqliteStore, CheckpointThreadKeepsTheWalBounded) {
     for (int64_t k = 1; k <= 3000; ++k) {
       auto step = make_step(k);
       step.record = R"({"step":)" + std::to_string(k) + R"(,"pad":")" + big + "\"}";
-      ASSERT_EQ(
-          store.record_agent_step("a", k - 1, R"({"index":)" + std::to_string(k) + "}", step, 0),
-          AgentWrite::kStored);
+      ASSERT_EQ(store.record_agent_step("a", k - 1, step, 0), AgentWrite::kStored);
       std::error_code ec;
       largest = std::max(largest, fs::file_size(wal, ec));
     }
@@ -769,7 +795,7 @@ TEST(SqliteStore, CheckpointThreadKeepsTheWalBounded) {
     EXPECT_GT(background, 0) << "the thread never checkpointed";
     // At most the commits' own bound (8 times the mark) and one step's pages.
     EXPECT_LE(largest, (8u * 200u + 32u) * (4096u + 24u)) << largest;
-    EXPECT_EQ(raw_query(db, "SELECT idx FROM agents WHERE id = 'a'"), "3000");
+    EXPECT_EQ(raw_query(db, "SELECT MAX(step_key) & 4294967295 FROM agent_steps"), "3000");
     EXPECT_EQ(raw_query(db, "SELECT COUNT(*) FROM agent_steps"), "3001");
     EXPECT_EQ(store.integrity_check(), "ok");
   }
@@ -794,12 +820,81 @@ TEST(SqliteStore, CheckpointsInTheCommitWithoutTheThread) {
   for (int64_t k = 1; k <= 600; ++k) {
     auto step = make_step(k);
     step.record = big;
-    ASSERT_EQ(store.record_agent_step("a", k - 1, "{}", step, 0),
-              efeplan::server::AgentWrite::kStored);
+    ASSERT_EQ(store.record_agent_step("a", k - 1, step, 0), efeplan::server::AgentWrite::kStored);
   }
   EXPECT_EQ(store.background_checkpoints(), 0);
   EXPECT_EQ(store.inline_checkpoints(), 0);
   fs::path wal = db;
   wal += "-wal";
   EXPECT_LE(fs::file_size(wal), (1000u + 16u) * (4096u + 24u));
+}
+
+// A file of schema 3 (agents with idx and state columns, steps' answers and
+// records as JSON text) migrates to 4: the agent's index, times and rows
+// read as before, the old rows' JSON text as it was (api::agent_stored_text
+// gives it back unchanged, and the state a server continues from is the
+// last record's), and the next step is stored after it.
+TEST(SqliteStore, MigratesSchemaThreeAgentsAndReadsTheirJsonRows) {
+  TempDir dir;
+  const fs::path db = dir.path() / "v3.db";
+  { SqliteStore store(db); }
+  const std::string record1 =
+      R"({"belief":{"cov":[[1.0,0.0],[0.0,2.0]],"mean":[0.5,-1.25]},"control":[0.25,-0.5],)"
+      R"("index":1,"plan":{"controls":[[0.25,-0.5],[0.0,0.0]]}})";
+  const std::string v3 =
+      "DROP TABLE agent_steps; DROP TABLE agents;"
+      "CREATE TABLE agents (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE,"
+      " name TEXT NOT NULL, config TEXT NOT NULL, idx INTEGER NOT NULL CHECK (idx >= 0),"
+      " state TEXT NOT NULL, created_at INTEGER NOT NULL, updated_at INTEGER NOT NULL);"
+      "CREATE TABLE agent_steps (agent_seq INTEGER NOT NULL REFERENCES agents (seq) ON DELETE"
+      " CASCADE, idx INTEGER NOT NULL CHECK (idx >= 0), request_hash TEXT NOT NULL,"
+      " response TEXT NOT NULL, record TEXT NOT NULL, created_at INTEGER NOT NULL,"
+      " PRIMARY KEY (agent_seq, idx));"
+      "INSERT INTO agents VALUES (1, 'old', 'robot', '{\"horizon\":2}', 1, '{\"index\":1}', 1000,"
+      " 2000);"
+      "INSERT INTO agent_steps VALUES (1, 0, 'h0', '{\"index\":0}', '{\"index\":0}', 1000);"
+      "INSERT INTO agent_steps VALUES (1, 1, 'h1', '{\"index\":1}', '" +
+      record1 +
+      "', 2000);"
+      "PRAGMA user_version = 3;";
+  raw_exec(db, v3.c_str());
+  SqliteStore store(db);
+  EXPECT_EQ(store.schema_version(), 4);
+  const auto a = store.get_agent("old");
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->index, 1);
+  EXPECT_EQ(a->name, "robot");
+  EXPECT_EQ(a->config, R"({"horizon":2})");
+  EXPECT_EQ(a->steps_stored, 2);
+  EXPECT_EQ(a->created_ms, 1000);
+  EXPECT_EQ(a->updated_ms, 2000);
+  const auto last = store.agent_step("old", 1);
+  ASSERT_TRUE(last);
+  EXPECT_EQ(efeplan::api::agent_stored_text(last->response), R"({"index":1})");
+  EXPECT_EQ(efeplan::api::agent_stored_text(last->record), record1);
+  const efeplan::AgentState state =
+      efeplan::api::agent_state_from_record(efeplan::api::agent_stored_json(last->record));
+  EXPECT_EQ(state.index, 1);
+  EXPECT_EQ(state.belief.mean(1), -1.25);
+  EXPECT_EQ(state.belief.cov(1, 1), 2.0);
+  EXPECT_EQ(state.control(1), -0.5);
+  EXPECT_EQ(state.plan.rows(), 2);
+  EXPECT_EQ(state.plan(0, 0), 0.25);
+  // The next step: a CBOR row after the text ones, the index from it.
+  efeplan::server::AgentStepRecord next;
+  next.index = 2;
+  next.request_hash = "h2";
+  next.response = efeplan::api::agent_stored(efeplan::api::json{{"index", 2}});
+  next.record = efeplan::api::agent_stored(efeplan::api::json::parse(record1));
+  EXPECT_EQ(store.record_agent_step("old", 0, next, 0), efeplan::server::AgentWrite::kConflict);
+  ASSERT_EQ(store.record_agent_step("old", 1, next, 0), efeplan::server::AgentWrite::kStored);
+  EXPECT_EQ(store.get_agent("old")->index, 2);
+  const auto steps = store.agent_steps("old", 10, 0);
+  ASSERT_EQ(steps.size(), 3u);
+  EXPECT_NE(steps[2].record[0], '{');  // CBOR: a map header
+  EXPECT_LT(steps[2].record.size(), record1.size());
+  EXPECT_EQ(efeplan::api::agent_stored_text(steps[2].response), R"({"index":2})");
+  EXPECT_EQ(efeplan::api::agent_stored_text(steps[2].record),
+            efeplan::api::json::parse(record1).dump());
+  EXPECT_EQ(store.integrity_check(), "ok");
 }

@@ -50,9 +50,23 @@ struct AgentStepRequest {
 // allowed), index, true_state, time_budget_ms, response.
 AgentStepRequest parse_agent_step(const json& request, const AgentSpec& spec);
 
-// The stored state and back (numbers round-trip exactly through the text).
+// The state and back (numbers round-trip exactly through the text).
 json agent_state_json(const AgentState& state);
 AgentState agent_state_from_json(const json& state);
+// The state a step left, from that step's history record (its index,
+// belief, control and plan's controls): what a server that reads the agent
+// again continues from.
+AgentState agent_state_from_record(const json& record);
+
+// How the stores keep a step's answer and its history record: CBOR (RFC
+// 8949) of the JSON value, about half the size of its text, every number
+// exact (a double is written as a double, or as a float when that is the
+// same number). agent_stored_text gives the JSON text back, the same bytes
+// as dump() of the value; a stored value that is JSON text already (rows
+// written before the stores kept CBOR) is given back as it is.
+std::string agent_stored(const json& value);
+std::string agent_stored_text(const std::string& stored);
+json agent_stored_json(const std::string& stored);
 
 // The creation's answer (without "id"): {"index": 0, "belief", "control",
 // "plan"} and its history record (index 0).

@@ -2,9 +2,9 @@
 // read, list, history, delete, on either store.
 //
 // - Every acknowledged step is in the store before its answer: one
-//   transaction writes the step row (the request's hash, the answer's text,
-//   the history record) and the agent's new index and state, conditional on
-//   the index it was computed from (Store::record_agent_step).
+//   transaction writes the step row (the request's hash, the answer, the
+//   history record, which holds the new state), conditional on the index it
+//   was computed from (Store::record_agent_step).
 // - Agents are kept in memory once read (their parsed config and state); a
 //   step of one agent holds that agent's lock, so steps of different agents
 //   run in parallel and two steps of one agent one after the other.

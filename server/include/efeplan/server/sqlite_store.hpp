@@ -150,8 +150,7 @@ class SqliteStore final : public Store {
   bool create_agent(const AgentRecord& agent, const AgentStepRecord& first,
                     int64_t max_agents) override;
   AgentWrite record_agent_step(const std::string& id, int64_t expected_index,
-                               const std::string& state, const AgentStepRecord& step,
-                               int64_t max_steps) override;
+                               const AgentStepRecord& step, int64_t max_steps) override;
   [[nodiscard]] std::optional<AgentRecord> get_agent(const std::string& id) const override;
   [[nodiscard]] std::vector<AgentRecord> list_agents(int limit, int offset) const override;
   [[nodiscard]] int64_t count_agents() const override;

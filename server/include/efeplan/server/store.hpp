@@ -50,8 +50,9 @@ class StoreError : public std::runtime_error {
 };
 
 // Both stores: 1 runs and trials (and, in PostgreSQL, the trials' claims),
-// 2 sweeps, 3 agents and their steps.
-inline constexpr int kSchemaVersion = 3;
+// 2 sweeps, 3 agents and their steps, 4 a step writes its row only (no
+// state column; answers and records as CBOR).
+inline constexpr int kSchemaVersion = 4;
 
 // Run states as stored and sent (api.md: queued, running, done, failed,
 // cancelled).
@@ -100,33 +101,53 @@ struct TrialRecord {
 };
 
 // --- agents (api.md "Agents: a robot in the loop") ---
-// An agent's row: its normalised config and its current state (index,
-// belief, last control and plan as JSON text), which every step replaces.
+// An agent's row: its normalised config, and its index (its last stored
+// step's) and times as the stores read them. Its state (belief, last
+// control, plan) is its last step's history record's
+// (api::agent_state_from_record).
 struct AgentRecord {
   std::string id;
   std::string name;
   std::string config;  // JSON text
   int64_t index = 0;
-  std::string state;   // JSON text
   int64_t steps_stored = 0;  // rows in its history (filled by get_agent and list_agents)
   int64_t created_ms = 0;
-  int64_t updated_ms = 0;
+  int64_t updated_ms = 0;  // its last step's time
 };
 
 // One acknowledged step (index 0: the creation): the hash of the request
-// that made it, the response text it was answered with (what a retry of the
-// same request answers again), and the history record.
+// that made it, the response it was answered with (what a retry of the same
+// request answers again) and the history record, both as
+// api::agent_stored encodes them (CBOR; JSON text in older rows).
 struct AgentStepRecord {
   int64_t index = 0;
   std::string request_hash;
-  std::string response;
-  std::string record;  // JSON text
+  std::string response;  // api::agent_stored bytes
+  std::string record;    // api::agent_stored bytes
   int64_t created_ms = 0;
 };
 
+// The stores' limits on an agent's numbers: its seq (the order of
+// creation) and its steps' indices fit SQLite's step key (store.cpp,
+// migration 4), in PostgreSQL too, so that both stores take the same agents.
+inline constexpr int64_t kMaxAgentSeq = 2147483647;    // 2^31 - 1
+inline constexpr int64_t kMaxAgentIndex = 4294967295;  // 2^32 - 1
+
+// Pruning of an agent's history (both stores): with its stored steps
+// first..index after a step and at most `max_steps` kept (0: all), the index
+// through which the oldest go, or -1. They go max(1, max_steps / 64) at a
+// time, so that most steps only insert their row (a deletion that empties a
+// page is several page writes): between max_steps - max_steps / 64 + 1 and
+// max_steps steps stay stored, the newest always among them.
+[[nodiscard]] constexpr int64_t prune_through(int64_t first, int64_t index, int64_t max_steps) {
+  if (max_steps <= 0 || index - first + 1 <= max_steps) return -1;
+  const int64_t batch = max_steps / 64 > 1 ? max_steps / 64 : 1;
+  return index - max_steps + batch - 1;
+}
+
 // What Store::record_agent_step did.
 enum class AgentWrite {
-  kStored,    // the step row and the new state, in one transaction
+  kStored,    // the step row (and what it pruned), in one transaction
   kConflict,  // the agent's index was not the expected one: nothing written
   kGone,      // no such agent: nothing written
 };
@@ -276,16 +297,15 @@ class Store {
   // `max_agents` agents already (then false, nothing written; 0: no limit).
   virtual bool create_agent(const AgentRecord& agent, const AgentStepRecord& first,
                             int64_t max_agents) = 0;
-  // One transaction, conditional on the index (UPDATE ... WHERE id AND
-  // index = expected_index, so of two racing writers, also on two servers
-  // sharing a PostgreSQL database, one wins): the step row, the agent's new
-  // index (step.index) and state, and, past `max_steps` stored steps, the
-  // oldest ones removed (0: keep all).
+  // One transaction, conditional on the index: the step row (index
+  // step.index, at most kMaxAgentIndex) only when the agent's index is
+  // expected_index, so of two racing writers, also on two servers sharing a
+  // PostgreSQL database, one wins; past `max_steps` stored steps, the oldest
+  // ones removed (prune_through; 0: keep all).
   virtual AgentWrite record_agent_step(const std::string& id, int64_t expected_index,
-                                       const std::string& state, const AgentStepRecord& step,
-                                       int64_t max_steps) = 0;
+                                       const AgentStepRecord& step, int64_t max_steps) = 0;
   [[nodiscard]] virtual std::optional<AgentRecord> get_agent(const std::string& id) const = 0;
-  // Newest first; the records carry no config and no state.
+  // Newest first; the records carry no config.
   [[nodiscard]] virtual std::vector<AgentRecord> list_agents(int limit, int offset) const = 0;
   [[nodiscard]] virtual int64_t count_agents() const = 0;
   // Removes the agent and its steps; false when there was none.
