@@ -898,3 +898,57 @@ TEST(SqliteStore, MigratesSchemaThreeAgentsAndReadsTheirJsonRows) {
             efeplan::api::json::parse(record1).dump());
   EXPECT_EQ(store.integrity_check(), "ok");
 }
+
+// The same migration on PostgreSQL: a schema-3 database (agents.state, the
+// steps' answers and records as TEXT) becomes 4, its rows read as they were
+// written and the next step stored as CBOR after them.
+class PgSchema : public StoreTest {};
+
+INSTANTIATE_TEST_SUITE_P(PostgreSQL, PgSchema, ::testing::Values("postgresql"), store_name);
+
+TEST_P(PgSchema, MigratesSchemaThreeAgentsAndReadsTheirTextRows) {
+  const std::string record1 =
+      R"({"belief":{"cov":[[1.0,0.0],[0.0,2.0]],"mean":[0.5,-1.25]},"control":[0.25,-0.5],)"
+      R"("index":1,"plan":{"controls":[[0.25,-0.5],[0.0,0.0]]}})";
+  store_.reset();
+  pg_->exec("store_test",
+            "ALTER TABLE agents ADD COLUMN state TEXT NOT NULL DEFAULT '';"
+            "ALTER TABLE agent_steps ALTER COLUMN response TYPE TEXT USING "
+            "convert_from(response, 'UTF8'), ALTER COLUMN record TYPE TEXT USING "
+            "convert_from(record, 'UTF8');"
+            "INSERT INTO agents (seq, id, name, config, idx, state, created_at, updated_at) "
+            "VALUES (1, 'old', 'robot', '{\"horizon\":2}', 1, '{\"index\":1}', 1000, 2000);"
+            "INSERT INTO agent_steps VALUES (1, 0, 'h0', '{\"index\":0}', '{\"index\":0}', 1000);"
+            "INSERT INTO agent_steps VALUES (1, 1, 'h1', '{\"index\":1}', '" +
+                record1 +
+                "', 2000);"
+                "UPDATE efeplan_schema SET version = 3;");
+  reopen();
+  Store& store = *store_;
+  EXPECT_EQ(store.schema_version(), 4);
+  EXPECT_EQ(pg_->exec("store_test",
+                      "SELECT data_type FROM information_schema.columns WHERE table_name = "
+                      "'agent_steps' AND column_name = 'record'"),
+            "bytea");
+  const auto a = store.get_agent("old");
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->index, 1);
+  EXPECT_EQ(a->steps_stored, 2);
+  const auto last = store.agent_step("old", 1);
+  ASSERT_TRUE(last);
+  EXPECT_EQ(efeplan::api::agent_stored_text(last->response), R"({"index":1})");
+  EXPECT_EQ(efeplan::api::agent_stored_text(last->record), record1);
+  EXPECT_EQ(
+      efeplan::api::agent_state_from_record(efeplan::api::agent_stored_json(last->record)).index,
+      1);
+  efeplan::server::AgentStepRecord next;
+  next.index = 2;
+  next.request_hash = "h2";
+  next.response = efeplan::api::agent_stored(efeplan::api::json{{"index", 2}});
+  next.record = efeplan::api::agent_stored(efeplan::api::json::parse(record1));
+  ASSERT_EQ(store.record_agent_step("old", 1, next, 0), efeplan::server::AgentWrite::kStored);
+  const auto steps = store.agent_steps("old", 10, 0);
+  ASSERT_EQ(steps.size(), 3u);
+  EXPECT_EQ(steps[2].record, next.record);  // the bytes as written
+  EXPECT_EQ(efeplan::api::agent_stored_text(steps[2].response), R"({"index":2})");
+}

@@ -89,7 +89,8 @@ class NotFound(ApiError):
 class Conflict(ApiError):
     """409: an agent step whose ``index`` is not the agent's index + 1
     (``index_conflict``; the message gives the current index), too many
-    agents (``too_many_agents``), or a finished run (``run_finished``)."""
+    agents (``too_many_agents``), an agent past its last step index
+    (``index_exhausted``), or a finished run (``run_finished``)."""
 
 
 class PayloadTooLarge(ApiError):
