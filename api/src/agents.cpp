@@ -261,24 +261,26 @@ json agent_state_json(const AgentState& s) {
   return j;
 }
 
-AgentState agent_state_from_json(const json& j) {
+namespace {
+
+// A state's numbers from an object with index, belief and control, and the
+// plan's controls.
+AgentState state_from(const json& j, const json& plan) {
   AgentState s;
   s.index = j.at("index").get<int64_t>();
   s.belief.mean = j.at("belief").at("mean").get<StateVec>();
   s.belief.cov = j.at("belief").at("cov").get<StateMat>();
   s.control = j.at("control").get<ControlVec>();
-  s.plan = j.at("plan").get<Eigen::MatrixXd>();
+  s.plan = plan.get<Eigen::MatrixXd>();
   return s;
 }
 
+}  // namespace
+
+AgentState agent_state_from_json(const json& j) { return state_from(j, j.at("plan")); }
+
 AgentState agent_state_from_record(const json& record) {
-  AgentState s;
-  s.index = record.at("index").get<int64_t>();
-  s.belief.mean = record.at("belief").at("mean").get<StateVec>();
-  s.belief.cov = record.at("belief").at("cov").get<StateMat>();
-  s.control = record.at("control").get<ControlVec>();
-  s.plan = record.at("plan").at("controls").get<Eigen::MatrixXd>();
-  return s;
+  return state_from(record, record.at("plan").at("controls"));
 }
 
 namespace {

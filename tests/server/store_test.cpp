@@ -829,18 +829,67 @@ TEST(SqliteStore, CheckpointsInTheCommitWithoutTheThread) {
   EXPECT_LE(fs::file_size(wal), (1000u + 16u) * (4096u + 24u));
 }
 
+namespace {
+
+// The history record of the schema-3 agent "old"'s step 1, as JSON text.
+const std::string kOldRecord =
+    R"({"belief":{"cov":[[1.0,0.0],[0.0,2.0]],"mean":[0.5,-1.25]},"control":[0.25,-0.5],)"
+    R"("index":1,"plan":{"controls":[[0.25,-0.5],[0.0,0.0]]}})";
+
+// The schema-3 agent "old" (created at 1000 ms; steps 0 and 1, its last at
+// 2000 ms, answers and records as JSON text) read after the migration to 4,
+// then stepped once more.
+void expect_migrated_agent(Store& store) {
+  using efeplan::server::AgentWrite;
+  namespace api = efeplan::api;
+  EXPECT_EQ(store.schema_version(), 4);
+  const auto a = store.get_agent("old");
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->index, 1);
+  EXPECT_EQ(a->name, "robot");
+  EXPECT_EQ(a->config, R"({"horizon":2})");
+  EXPECT_EQ(a->steps_stored, 2);
+  EXPECT_EQ(a->created_ms, 1000);
+  EXPECT_EQ(a->updated_ms, 2000);
+  const auto last = store.agent_step("old", 1);
+  ASSERT_TRUE(last);
+  // The old rows' text as it was, and the state a server continues from.
+  EXPECT_EQ(api::agent_stored_text(last->response), R"({"index":1})");
+  EXPECT_EQ(api::agent_stored_text(last->record), kOldRecord);
+  const efeplan::AgentState state =
+      api::agent_state_from_record(api::agent_stored_json(last->record));
+  EXPECT_EQ(state.index, 1);
+  EXPECT_EQ(state.belief.mean(1), -1.25);
+  EXPECT_EQ(state.belief.cov(1, 1), 2.0);
+  EXPECT_EQ(state.control(1), -0.5);
+  EXPECT_EQ(state.plan.rows(), 2);
+  EXPECT_EQ(state.plan(0, 0), 0.25);
+  // The next step: a CBOR row after the text ones, the index from it.
+  efeplan::server::AgentStepRecord next;
+  next.index = 2;
+  next.request_hash = "h2";
+  next.response = api::agent_stored(api::json{{"index", 2}});
+  next.record = api::agent_stored(api::json::parse(kOldRecord));
+  EXPECT_EQ(store.record_agent_step("old", 0, next, 0), AgentWrite::kConflict);
+  ASSERT_EQ(store.record_agent_step("old", 1, next, 0), AgentWrite::kStored);
+  EXPECT_EQ(store.get_agent("old")->index, 2);
+  const auto steps = store.agent_steps("old", 10, 0);
+  ASSERT_EQ(steps.size(), 3u);
+  EXPECT_EQ(steps[2].record, next.record);  // the bytes as written
+  EXPECT_NE(steps[2].record[0], '{');       // CBOR: a map header
+  EXPECT_LT(steps[2].record.size(), kOldRecord.size());
+  EXPECT_EQ(api::agent_stored_text(steps[2].response), R"({"index":2})");
+  EXPECT_EQ(api::agent_stored_text(steps[2].record), api::json::parse(kOldRecord).dump());
+}
+
+}  // namespace
+
 // A file of schema 3 (agents with idx and state columns, steps' answers and
-// records as JSON text) migrates to 4: the agent's index, times and rows
-// read as before, the old rows' JSON text as it was (api::agent_stored_text
-// gives it back unchanged, and the state a server continues from is the
-// last record's), and the next step is stored after it.
+// records as JSON text) migrates to 4 (expect_migrated_agent).
 TEST(SqliteStore, MigratesSchemaThreeAgentsAndReadsTheirJsonRows) {
   TempDir dir;
   const fs::path db = dir.path() / "v3.db";
   { SqliteStore store(db); }
-  const std::string record1 =
-      R"({"belief":{"cov":[[1.0,0.0],[0.0,2.0]],"mean":[0.5,-1.25]},"control":[0.25,-0.5],)"
-      R"("index":1,"plan":{"controls":[[0.25,-0.5],[0.0,0.0]]}})";
   const std::string v3 =
       "DROP TABLE agent_steps; DROP TABLE agents;"
       "CREATE TABLE agents (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE,"
@@ -854,62 +903,22 @@ TEST(SqliteStore, MigratesSchemaThreeAgentsAndReadsTheirJsonRows) {
       " 2000);"
       "INSERT INTO agent_steps VALUES (1, 0, 'h0', '{\"index\":0}', '{\"index\":0}', 1000);"
       "INSERT INTO agent_steps VALUES (1, 1, 'h1', '{\"index\":1}', '" +
-      record1 +
+      kOldRecord +
       "', 2000);"
       "PRAGMA user_version = 3;";
   raw_exec(db, v3.c_str());
   SqliteStore store(db);
-  EXPECT_EQ(store.schema_version(), 4);
-  const auto a = store.get_agent("old");
-  ASSERT_TRUE(a);
-  EXPECT_EQ(a->index, 1);
-  EXPECT_EQ(a->name, "robot");
-  EXPECT_EQ(a->config, R"({"horizon":2})");
-  EXPECT_EQ(a->steps_stored, 2);
-  EXPECT_EQ(a->created_ms, 1000);
-  EXPECT_EQ(a->updated_ms, 2000);
-  const auto last = store.agent_step("old", 1);
-  ASSERT_TRUE(last);
-  EXPECT_EQ(efeplan::api::agent_stored_text(last->response), R"({"index":1})");
-  EXPECT_EQ(efeplan::api::agent_stored_text(last->record), record1);
-  const efeplan::AgentState state =
-      efeplan::api::agent_state_from_record(efeplan::api::agent_stored_json(last->record));
-  EXPECT_EQ(state.index, 1);
-  EXPECT_EQ(state.belief.mean(1), -1.25);
-  EXPECT_EQ(state.belief.cov(1, 1), 2.0);
-  EXPECT_EQ(state.control(1), -0.5);
-  EXPECT_EQ(state.plan.rows(), 2);
-  EXPECT_EQ(state.plan(0, 0), 0.25);
-  // The next step: a CBOR row after the text ones, the index from it.
-  efeplan::server::AgentStepRecord next;
-  next.index = 2;
-  next.request_hash = "h2";
-  next.response = efeplan::api::agent_stored(efeplan::api::json{{"index", 2}});
-  next.record = efeplan::api::agent_stored(efeplan::api::json::parse(record1));
-  EXPECT_EQ(store.record_agent_step("old", 0, next, 0), efeplan::server::AgentWrite::kConflict);
-  ASSERT_EQ(store.record_agent_step("old", 1, next, 0), efeplan::server::AgentWrite::kStored);
-  EXPECT_EQ(store.get_agent("old")->index, 2);
-  const auto steps = store.agent_steps("old", 10, 0);
-  ASSERT_EQ(steps.size(), 3u);
-  EXPECT_NE(steps[2].record[0], '{');  // CBOR: a map header
-  EXPECT_LT(steps[2].record.size(), record1.size());
-  EXPECT_EQ(efeplan::api::agent_stored_text(steps[2].response), R"({"index":2})");
-  EXPECT_EQ(efeplan::api::agent_stored_text(steps[2].record),
-            efeplan::api::json::parse(record1).dump());
+  expect_migrated_agent(store);
   EXPECT_EQ(store.integrity_check(), "ok");
 }
 
-// The same migration on PostgreSQL: a schema-3 database (agents.state, the
-// steps' answers and records as TEXT) becomes 4, its rows read as they were
-// written and the next step stored as CBOR after them.
+// The same on PostgreSQL: a schema-3 database (agents.state, the steps'
+// answers and records as TEXT) becomes 4, the columns BYTEA.
 class PgSchema : public StoreTest {};
 
 INSTANTIATE_TEST_SUITE_P(PostgreSQL, PgSchema, ::testing::Values("postgresql"), store_name);
 
 TEST_P(PgSchema, MigratesSchemaThreeAgentsAndReadsTheirTextRows) {
-  const std::string record1 =
-      R"({"belief":{"cov":[[1.0,0.0],[0.0,2.0]],"mean":[0.5,-1.25]},"control":[0.25,-0.5],)"
-      R"("index":1,"plan":{"controls":[[0.25,-0.5],[0.0,0.0]]}})";
   store_.reset();
   pg_->exec("store_test",
             "ALTER TABLE agents ADD COLUMN state TEXT NOT NULL DEFAULT '';"
@@ -920,35 +929,13 @@ TEST_P(PgSchema, MigratesSchemaThreeAgentsAndReadsTheirTextRows) {
             "VALUES (1, 'old', 'robot', '{\"horizon\":2}', 1, '{\"index\":1}', 1000, 2000);"
             "INSERT INTO agent_steps VALUES (1, 0, 'h0', '{\"index\":0}', '{\"index\":0}', 1000);"
             "INSERT INTO agent_steps VALUES (1, 1, 'h1', '{\"index\":1}', '" +
-                record1 +
+                kOldRecord +
                 "', 2000);"
                 "UPDATE efeplan_schema SET version = 3;");
   reopen();
-  Store& store = *store_;
-  EXPECT_EQ(store.schema_version(), 4);
   EXPECT_EQ(pg_->exec("store_test",
                       "SELECT data_type FROM information_schema.columns WHERE table_name = "
                       "'agent_steps' AND column_name = 'record'"),
             "bytea");
-  const auto a = store.get_agent("old");
-  ASSERT_TRUE(a);
-  EXPECT_EQ(a->index, 1);
-  EXPECT_EQ(a->steps_stored, 2);
-  const auto last = store.agent_step("old", 1);
-  ASSERT_TRUE(last);
-  EXPECT_EQ(efeplan::api::agent_stored_text(last->response), R"({"index":1})");
-  EXPECT_EQ(efeplan::api::agent_stored_text(last->record), record1);
-  EXPECT_EQ(
-      efeplan::api::agent_state_from_record(efeplan::api::agent_stored_json(last->record)).index,
-      1);
-  efeplan::server::AgentStepRecord next;
-  next.index = 2;
-  next.request_hash = "h2";
-  next.response = efeplan::api::agent_stored(efeplan::api::json{{"index", 2}});
-  next.record = efeplan::api::agent_stored(efeplan::api::json::parse(record1));
-  ASSERT_EQ(store.record_agent_step("old", 1, next, 0), efeplan::server::AgentWrite::kStored);
-  const auto steps = store.agent_steps("old", 10, 0);
-  ASSERT_EQ(steps.size(), 3u);
-  EXPECT_EQ(steps[2].record, next.record);  // the bytes as written
-  EXPECT_EQ(efeplan::api::agent_stored_text(steps[2].response), R"({"index":2})");
+  expect_migrated_agent(*store_);
 }
