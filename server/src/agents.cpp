@@ -47,12 +47,10 @@ std::string AgentService::new_id() {
 bool AgentService::load(const std::string& id, Entry& e) const {
   const auto rec = store_.get_agent(id);
   if (!rec) return false;
-  const auto last = store_.agent_step(id, rec->index);
-  if (!last) return false;  // deleted between the two reads
   e.spec = api::agent_from_config(json::parse(rec->config), options_.limits);
-  e.state = api::agent_state_from_record(api::agent_stored_json(last->record));
-  e.last_hash = last->request_hash;
-  e.last_response = api::agent_stored_text(last->response);
+  e.state = api::agent_state_from_record(api::agent_stored_json(rec->last.record));
+  e.last_hash = rec->last.request_hash;
+  e.last_response = api::agent_stored_text(rec->last.response);
   e.gone = false;
   return true;
 }
@@ -181,10 +179,8 @@ std::string AgentService::step(const std::string& id, const json& request) {
 json AgentService::get(const std::string& id) const {
   const auto rec = store_.get_agent(id);
   if (!rec) not_found(id);
-  const auto last = store_.agent_step(id, rec->index);
-  if (!last) not_found(id);  // deleted between the two reads
   const json state =
-      api::agent_state_json(api::agent_state_from_record(api::agent_stored_json(last->record)));
+      api::agent_state_json(api::agent_state_from_record(api::agent_stored_json(rec->last.record)));
   json out = json::object();
   out["id"] = rec->id;
   out["name"] = rec->name;

@@ -776,16 +776,24 @@ AgentWrite PgStore::record_agent_step(const std::string& id, int64_t expected_in
 
 namespace {
 
-// Columns: id, name, config, index, steps stored, created, updated.
+// Columns: id, name, config, index, steps stored, created, updated, and
+// when `full` the last step's request hash, response, record and time.
 AgentRecord read_agent(const PgResult& r, int row, bool full) {
   AgentRecord a;
   a.id = r.str(row, 0);
   a.name = r.bytea(row, 1);
-  if (full) a.config = r.str(row, 2);
   a.index = r.i64(row, 3);
   a.steps_stored = r.i64(row, 4);
   a.created_ms = r.i64(row, 5);
   a.updated_ms = r.i64(row, 6);
+  if (full) {
+    a.config = r.str(row, 2);
+    a.last.index = a.index;
+    a.last.request_hash = r.str(row, 7);
+    a.last.response = r.bytea(row, 8);
+    a.last.record = r.bytea(row, 9);
+    a.last.created_ms = r.i64(row, 10);
+  }
   return a;
 }
 
@@ -805,8 +813,9 @@ std::optional<AgentRecord> PgStore::get_agent(const std::string& id) const {
   return transact([&](PgConnection& c) -> std::optional<AgentRecord> {
     PgResult r = run(c,
                      "SELECT a.id, a.name, a.config, a.idx, (SELECT COUNT(*) FROM "
-                     "agent_steps s WHERE s.agent_seq = a.seq), a.created_at, a.updated_at "
-                     "FROM agents a WHERE a.id = $1",
+                     "agent_steps s WHERE s.agent_seq = a.seq), a.created_at, a.updated_at, "
+                     "l.request_hash, l.response, l.record, l.created_at FROM agents a JOIN "
+                     "agent_steps l ON l.agent_seq = a.seq AND l.idx = a.idx WHERE a.id = $1",
                      {text(id)});
     if (r.rows() == 0) return std::nullopt;
     return read_agent(r, 0, true);

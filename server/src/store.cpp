@@ -1137,16 +1137,24 @@ AgentWrite SqliteStore::record_agent_step(const std::string& id, int64_t expecte
 
 namespace {
 
-// Columns: id, name, config, index, steps stored, created, updated.
+// Columns: id, name, config, index, steps stored, created, updated, and
+// when `full` the last step's request hash, response and record.
 AgentRecord read_agent(const Stmt& s, bool full) {
   AgentRecord a;
   a.id = s.text(0);
   a.name = s.text(1);
-  if (full) a.config = s.text(2);
   a.index = s.i64(3);
   a.steps_stored = s.i64(4);
   a.created_ms = s.i64(5);
   a.updated_ms = s.i64(6);
+  if (full) {
+    a.config = s.text(2);
+    a.last.index = a.index;
+    a.last.request_hash = s.text(7);
+    a.last.response = s.blob(8);
+    a.last.record = s.blob(9);
+    a.last.created_ms = a.updated_ms;
+  }
   return a;
 }
 
@@ -1165,16 +1173,20 @@ AgentStepRecord read_agent_step(const Stmt& s) {
 // An agent's columns as read_agent takes them, from its row (a) and its last
 // step (l): an agent always has one (step 0 at its creation; pruning keeps
 // the newest).
-#define EFEPLAN_AGENT_COLUMNS(config)                                                  \
-  "SELECT a.id, a.name, " config ", l.step_key - (a.seq << 32), "                      \
-  "(SELECT COUNT(*) FROM agent_steps s WHERE s.step_key " EFEPLAN_STEPS_OF("a.seq")    \
-  "), a.created_at, l.created_at FROM agents a JOIN agent_steps l ON l.step_key = "    \
-  "(SELECT m.step_key FROM agent_steps m WHERE m.step_key " EFEPLAN_STEPS_OF("a.seq") \
-  " ORDER BY m.step_key DESC LIMIT 1)"
+#define EFEPLAN_AGENT_COLUMNS(config, last)                                                \
+  "SELECT a.id, a.name, " config                                                           \
+  ", l.step_key - (a.seq << 32), "                                                         \
+  "(SELECT COUNT(*) FROM agent_steps s WHERE s.step_key " EFEPLAN_STEPS_OF(                \
+      "a.seq") "), a.created_at, l.created_at" last                                        \
+               " FROM agents a JOIN agent_steps l ON "                                     \
+               "l.step_key = "                                                             \
+               "(SELECT m.step_key FROM agent_steps m WHERE m.step_key " EFEPLAN_STEPS_OF( \
+                   "a.seq") " ORDER BY m.step_key DESC LIMIT 1)"
 
 std::optional<AgentRecord> SqliteStore::get_agent(const std::string& id) const {
   auto c = reader();
-  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS("a.config") " WHERE a.id = ?1");
+  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS(
+      "a.config", ", l.request_hash, l.response, l.record") " WHERE a.id = ?1");
   s.bind(1, id);
   if (!s.step()) return std::nullopt;
   return read_agent(s, true);
@@ -1182,7 +1194,7 @@ std::optional<AgentRecord> SqliteStore::get_agent(const std::string& id) const {
 
 std::vector<AgentRecord> SqliteStore::list_agents(int limit, int offset) const {
   auto c = reader();
-  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS("''") " ORDER BY a.seq DESC LIMIT ?1 OFFSET ?2");
+  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS("''", "") " ORDER BY a.seq DESC LIMIT ?1 OFFSET ?2");
   s.bind(1, limit).bind(2, offset);
   std::vector<AgentRecord> out;
   while (s.step()) out.push_back(read_agent(s, false));

@@ -21,6 +21,7 @@ add_executable(efeplan-test-api
   capabilities_output_test.cpp
   keep_out_test.cpp
   vocabulary_test.cpp
+  stored_test.cpp
 )
 # The error table's test reads the sources of api/ and server/.
 target_compile_definitions(efeplan-test-api PRIVATE EFEPLAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -459,6 +459,12 @@ TEST_P(StoreTest, AgentStepsAreConditionalOnTheIndexAndPruned) {
   ASSERT_TRUE(a);
   EXPECT_EQ(a->index, 1);
   EXPECT_GE(a->updated_ms, a->created_ms);
+  // Its last step, read with it.
+  EXPECT_EQ(a->last.index, 1);
+  EXPECT_EQ(a->last.request_hash, "h1");
+  EXPECT_EQ(a->last.response, make_step(1).response);
+  EXPECT_EQ(a->last.record, make_step(1).record);
+  EXPECT_EQ(a->last.created_ms, a->updated_ms);
   EXPECT_EQ(a->name, "robot a");
   EXPECT_EQ(a->config, R"({"horizon":5})");
   EXPECT_EQ(store.agent_step("a", 1)->response, R"({"index":1})");
@@ -477,6 +483,7 @@ TEST_P(StoreTest, AgentStepsAreConditionalOnTheIndexAndPruned) {
   EXPECT_FALSE(store.delete_agent("a"));
   EXPECT_FALSE(store.get_agent("a"));
   EXPECT_TRUE(store.agent_steps("a", 100, 0).empty());
+  EXPECT_EQ(raw_count("agent_steps"), "0");  // none left behind
 }
 
 // Past max_steps = 128 the oldest go two at a time (prune_through): the

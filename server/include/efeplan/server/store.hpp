@@ -101,20 +101,6 @@ struct TrialRecord {
 };
 
 // --- agents (api.md "Agents: a robot in the loop") ---
-// An agent's row: its normalised config, and its index (its last stored
-// step's) and times as the stores read them. Its state (belief, last
-// control, plan) is its last step's history record's
-// (api::agent_state_from_record).
-struct AgentRecord {
-  std::string id;
-  std::string name;
-  std::string config;  // JSON text
-  int64_t index = 0;
-  int64_t steps_stored = 0;  // rows in its history (filled by get_agent and list_agents)
-  int64_t created_ms = 0;
-  int64_t updated_ms = 0;  // its last step's time
-};
-
 // One acknowledged step (index 0: the creation): the hash of the request
 // that made it, the response it was answered with (what a retry of the same
 // request answers again) and the history record, both as
@@ -125,6 +111,22 @@ struct AgentStepRecord {
   std::string response;  // api::agent_stored bytes
   std::string record;    // api::agent_stored bytes
   int64_t created_ms = 0;
+};
+
+// An agent's row: its normalised config, and its index (its last stored
+// step's) and times as the stores read them; get_agent reads its last step
+// with it (one statement, so that a concurrent step or pruning cannot come
+// between them), whose history record holds its state (belief, last
+// control, plan: api::agent_state_from_record).
+struct AgentRecord {
+  std::string id;
+  std::string name;
+  std::string config;  // JSON text
+  int64_t index = 0;
+  int64_t steps_stored = 0;  // rows in its history (filled by get_agent and list_agents)
+  int64_t created_ms = 0;
+  int64_t updated_ms = 0;  // its last step's time
+  AgentStepRecord last;    // filled by get_agent
 };
 
 // The stores' limits on an agent's numbers: its seq (the order of
