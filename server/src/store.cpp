@@ -1170,38 +1170,43 @@ AgentStepRecord read_agent_step(const Stmt& s) {
 
 }  // namespace
 
-// An agent's columns as read_agent takes them, from its row (a) and its last
-// step (l): an agent always has one (step 0 at its creation; pruning keeps
-// the newest).
-#define EFEPLAN_AGENT_COLUMNS(config, last)                                                \
-  "SELECT a.id, a.name, " config                                                           \
-  ", l.step_key - (a.seq << 32), "                                                         \
-  "(SELECT COUNT(*) FROM agent_steps s WHERE s.step_key " EFEPLAN_STEPS_OF(                \
-      "a.seq") "), a.created_at, l.created_at" last                                        \
-               " FROM agents a JOIN agent_steps l ON "                                     \
-               "l.step_key = "                                                             \
-               "(SELECT m.step_key FROM agent_steps m WHERE m.step_key " EFEPLAN_STEPS_OF( \
-                   "a.seq") " ORDER BY m.step_key DESC LIMIT 1)"
+namespace {
+
+// The statement that reads agents as read_agent takes them, from their row
+// (a) and their last step (l): an agent always has one (step 0 at its
+// creation; pruning keeps the newest). `config` and `last` are the config's
+// column and the last step's extra ones.
+std::string agent_select(const char* config, const char* last) {
+  return std::string("SELECT a.id, a.name, ") + config +
+         ", l.step_key - (a.seq << 32), (SELECT COUNT(*) FROM agent_steps s WHERE "
+         "s.step_key " EFEPLAN_STEPS_OF("a.seq") "), a.created_at, l.created_at" +
+         last +
+         " FROM agents a JOIN agent_steps l ON l.step_key = (SELECT m.step_key FROM agent_steps "
+         "m WHERE m.step_key " EFEPLAN_STEPS_OF("a.seq") " ORDER BY m.step_key DESC LIMIT 1)";
+}
+
+}  // namespace
 
 std::optional<AgentRecord> SqliteStore::get_agent(const std::string& id) const {
+  // (Connection::prepare caches by the text's address: one string for good.)
+  static const std::string sql =
+      agent_select("a.config", ", l.request_hash, l.response, l.record") + " WHERE a.id = ?1";
   auto c = reader();
-  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS(
-      "a.config", ", l.request_hash, l.response, l.record") " WHERE a.id = ?1");
+  auto s = c->prepare(sql.c_str());
   s.bind(1, id);
   if (!s.step()) return std::nullopt;
   return read_agent(s, true);
 }
 
 std::vector<AgentRecord> SqliteStore::list_agents(int limit, int offset) const {
+  static const std::string sql = agent_select("''", "") + " ORDER BY a.seq DESC LIMIT ?1 OFFSET ?2";
   auto c = reader();
-  auto s = c->prepare(EFEPLAN_AGENT_COLUMNS("''", "") " ORDER BY a.seq DESC LIMIT ?1 OFFSET ?2");
+  auto s = c->prepare(sql.c_str());
   s.bind(1, limit).bind(2, offset);
   std::vector<AgentRecord> out;
   while (s.step()) out.push_back(read_agent(s, false));
   return out;
 }
-
-#undef EFEPLAN_AGENT_COLUMNS
 
 int64_t SqliteStore::count_agents() const {
   auto c = reader();
