@@ -112,8 +112,8 @@ constexpr const char* kMigration4[] = {
     // servers decide. Answers and records are CBOR (api::agent_stored);
     // older rows' JSON text becomes its UTF-8 bytes, read as it is.
     "ALTER TABLE agents DROP COLUMN state",
-    "ALTER TABLE agent_steps ALTER COLUMN response TYPE BYTEA USING convert_to(response, 'UTF8'), "
-    "ALTER COLUMN record TYPE BYTEA USING convert_to(record, 'UTF8')",
+    ("ALTER TABLE agent_steps ALTER COLUMN response TYPE BYTEA USING convert_to(response, "
+     "'UTF8'), ALTER COLUMN record TYPE BYTEA USING convert_to(record, 'UTF8')"),
 };
 
 constexpr Migration kMigrations[] = {

@@ -136,8 +136,8 @@ constexpr const char* kMigration4[] = {
     "  response BLOB NOT NULL,"
     "  record BLOB NOT NULL,"
     "  created_at INTEGER NOT NULL)",
-    "INSERT INTO agent_steps_by_key SELECT (agent_seq << 32) + idx, request_hash, response, "
-    "record, created_at FROM agent_steps",
+    ("INSERT INTO agent_steps_by_key SELECT (agent_seq << 32) + idx, request_hash, response, "
+     "record, created_at FROM agent_steps"),
     "DROP TABLE agent_steps",
     "ALTER TABLE agent_steps_by_key RENAME TO agent_steps",
 };
