@@ -25,7 +25,8 @@ add_executable(efeplan-test-api
 )
 # The error table's test reads the sources of api/ and server/.
 target_compile_definitions(efeplan-test-api PRIVATE EFEPLAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_include_directories(efeplan-test-api PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
+target_include_directories(efeplan-test-api PRIVATE ${PROJECT_SOURCE_DIR}/api/src
+  ${PROJECT_SOURCE_DIR}/bench)
 target_link_libraries(efeplan-test-api PRIVATE efeplan::api GTest::gtest_main efeplan::warnings)
 gtest_discover_tests(efeplan-test-api
   TEST_PREFIX "api."

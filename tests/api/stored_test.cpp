@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "agents/paper_agent.hpp"
 #include "efeplan/agent.hpp"
 #include "efeplan/api/agents.hpp"
 #include "efeplan/api/api.hpp"
@@ -30,19 +31,12 @@ void expect_round_trip(const json& j) {
   EXPECT_EQ(agent_stored_json(stored), j) << j.dump();
 }
 
-// The paper's agent (the load client's request) over 30 steps, observations
+// The paper's agent (the load client's request, bench/agents) over 30 steps, observations
 // from the mean's own sensor reading: each step's answer and record come
 // back as their text, and the state read from the stored record is the
 // state the step left, every number's bits equal.
 TEST(AgentStored, ARealLoopsAnswersAndRecordsComeBackExactly) {
-  const json request = json::parse(R"({
-   "model": {"dynamics": {"preset": "double_integrator_2d", "dt": 0.5, "sigma": [0.1, 0.1]},
-             "sensor": {"type": "range_bearing", "station": [0, 0], "R": [[1e-6, 0], [0, 1e-6]]}},
-   "belief": {"mean": [0, -1, 0, 0], "cov": [[0.5,0,0,0],[0,0.5,0,0],[0,0,0.5,0],[0,0,0,0.5]]},
-   "goal": {"state": [0, 1, 0, 0], "cov": [[0.5, 0], [0, 0.5]]},
-   "objective": {"agent": "EFE2", "wrap_angles": false},
-   "horizon": 5, "control_bounds": {"lower": [-1, -1], "upper": [1, 1]},
-   "solver": {"strategy": "single", "algorithm": "LD_LBFGS"}})");
+  const json request = json::parse(efeplan::bench::kPaperAgentRequest);
   const efeplan::api::AgentSpec spec = efeplan::api::parse_agent(request, efeplan::api::Limits{});
   efeplan::AgentState state;
   efeplan::PlanResult first;

@@ -46,6 +46,18 @@ RecordedStep recorded_step(const std::array<double, 4>& mean, const std::array<d
   return r;
 }
 
+// The warm step's plan of a recorded step (plan_warm with config c), its
+// strategy in `strategy`.
+efeplan::PlanResult warm_plan(const efeplan::AgentConfig& c, const RecordedStep& rec,
+                              efeplan::WarmStrategy& strategy) {
+  efeplan::PlanResult warm;
+  strategy = efeplan::WarmStrategy::kWarm;
+  EXPECT_TRUE(efeplan::plan_warm(c.model, rec.belief, c.goal, c.objective, c.plan, rec.previous,
+                                 std::nullopt, warm, strategy)
+                  .ok());
+  return warm;
+}
+
 Mat dense(const efeplan::StateMat& m) { return Mat(m); }
 
 // The paper's agent (kouw2024: EFE2, T = 5, its solver; ET2 filter).
@@ -277,11 +289,9 @@ TEST(Agent, AWarmSolveTrappedAgainstTheBearingJumpIsCutAndTheSolveFromZerosWins)
   EXPECT_GT(trapped.evaluations, 5 * cap);
   EXPECT_FALSE(trapped.converged());
 
-  efeplan::PlanResult warm;
-  efeplan::WarmStrategy strategy = efeplan::WarmStrategy::kWarm;
-  ASSERT_TRUE(efeplan::plan_warm(c.model, b, c.goal, c.objective, c.plan, previous, std::nullopt,
-                                 warm, strategy)
-                  .ok());
+  efeplan::WarmStrategy strategy{};
+  const efeplan::PlanResult warm = warm_plan(c, rec, strategy);
+  ASSERT_FALSE(::testing::Test::HasFailure());
   EXPECT_EQ(strategy, efeplan::WarmStrategy::kWarmZeros);
   EXPECT_LE(warm.evaluations, 2 * cap);
   EXPECT_EQ(warm.starts, 2);
@@ -337,11 +347,9 @@ TEST(Agent, ACappedWarmPlanThatStaysLowerIsKeptAndTheReportSaysWhy) {
   ASSERT_LT(from_zeros.evaluations, cap);
   ASSERT_GT(from_zeros.efe.total, cut.efe.total);
 
-  efeplan::PlanResult warm;
-  efeplan::WarmStrategy strategy = efeplan::WarmStrategy::kWarm;
-  ASSERT_TRUE(efeplan::plan_warm(c.model, b, c.goal, c.objective, c.plan, previous, std::nullopt,
-                                 warm, strategy)
-                  .ok());
+  efeplan::WarmStrategy strategy{};
+  const efeplan::PlanResult warm = warm_plan(c, rec, strategy);
+  ASSERT_FALSE(::testing::Test::HasFailure());
   EXPECT_EQ(strategy, efeplan::WarmStrategy::kWarmZeros);
   EXPECT_EQ(Mat(warm.controls), Mat(cut.controls));
   EXPECT_EQ(warm.efe.total, cut.efe.total);
