@@ -15,6 +15,17 @@ option(EFEPLAN_BUILD_TESTS "Build the tests" ON)
 option(EFEPLAN_BUILD_BENCH "Build the benchmarks" ON)
 option(EFEPLAN_BUILD_SERVER "Build the api and server targets" ON)
 set(EFEPLAN_SANITIZE "" CACHE STRING "Sanitizers, e.g. address,undefined or thread")
+# The RelWithDebInfo builds (the dev preset that runs the tests, asan, tsan
+# and scripts/fuzz.sh) keep line tables only (-g1), compressed (-gz): file and
+# line in backtraces, sanitizer reports and perf, for 1/20 of the disk. With
+# full -g a dev build took about 6 GB and twice the compile time (Eigen's
+# templates); -DEFEPLAN_FULL_DEBUG_INFO=ON brings it back for gdb's locals.
+option(EFEPLAN_FULL_DEBUG_INFO "RelWithDebInfo with full -g instead of -g1 -gz" OFF)
+if(NOT EFEPLAN_FULL_DEBUG_INFO)
+  string(REGEX REPLACE "(^| )-g( |$)" "\\1-g1 -gz\\2" CMAKE_CXX_FLAGS_RELWITHDEBINFO
+                       "${CMAKE_CXX_FLAGS_RELWITHDEBINFO}")
+  add_link_options($<$<CONFIG:RelWithDebInfo>:-gz>)
+endif()
 
 # Every dependency comes from Debian's packages.
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
