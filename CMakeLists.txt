@@ -17,9 +17,9 @@ option(EFEPLAN_BUILD_SERVER "Build the api and server targets" ON)
 set(EFEPLAN_SANITIZE "" CACHE STRING "Sanitizers, e.g. address,undefined or thread")
 # The RelWithDebInfo builds (the dev preset that runs the tests, asan, tsan
 # and scripts/fuzz.sh) keep line tables only (-g1), compressed (-gz): file and
-# line in backtraces, sanitizer reports and perf, for 1/20 of the disk. With
-# full -g a dev build took about 6 GB and twice the compile time (Eigen's
-# templates); -DEFEPLAN_FULL_DEBUG_INFO=ON brings it back for gdb's locals.
+# line in backtraces, sanitizer reports and perf, for 1/20 of the disk: with
+# full -g (Eigen's templates) a dev build had taken 2.7 GB half-way, against
+# 365 MB in all. -DEFEPLAN_FULL_DEBUG_INFO=ON brings it back for gdb's locals.
 option(EFEPLAN_FULL_DEBUG_INFO "RelWithDebInfo with full -g instead of -g1 -gz" OFF)
 if(NOT EFEPLAN_FULL_DEBUG_INFO)
   string(REGEX REPLACE "(^| )-g( |$)" "\\1-g1 -gz\\2" CMAKE_CXX_FLAGS_RELWITHDEBINFO
