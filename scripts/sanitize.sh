@@ -54,9 +54,13 @@ jobs=${EFEPLAN_SANITIZE_JOBS:-2}
 # queue (worker threads, cancel, shutdown), the store (concurrent trial
 # writers on one SQLite handle), the integration tests with runs on the
 # queue's workers, DELETE and SIGTERM racing running runs, the concurrent
-# plan requests on the HTTP thread pool, and the front door's admission and
-# connection limits with many clients at once.
-TSAN_TESTS=${EFEPLAN_TSAN_TESTS:-'^(JobQueue|SqliteStore|BothStores/StoreTest|PostgreSQL/PgClaims|Cluster|Runs|Robustness|FrontDoor)\.|Concurrent'}
+# plan requests on the HTTP thread pool, the front door's admission and
+# connection limits with many clients at once, and the agents (two clients
+# racing on one agent, kill -9 with the store's checkpoint thread, two
+# servers on one agent over PostgreSQL). Left out: the tests with time
+# bounds (HostileInput's JSON bombs, Attacks' closed- and open-loop load),
+# which TSan's slowdown fails on time alone (0 reports when they were run).
+TSAN_TESTS=${EFEPLAN_TSAN_TESTS:-'^(JobQueue|SqliteStore|BothStores/StoreTest|PostgreSQL/PgClaims|Cluster|Runs|Robustness|FrontDoor|Agents|AgentsOnPostgres)\.|Concurrent'}
 
 sup="$root/tests/sanitizers"
 

@@ -723,18 +723,23 @@ bool PgStore::create_agent(const AgentRecord& agent, const AgentStepRecord& firs
       if (run(c, "SELECT COUNT(*) FROM agents").i64(0, 0) >= max_agents) return false;
     }
     PgResult r = run(c,
+                     "WITH clock AS (SELECT " EFEPLAN_DBNOW
+                     " AS t) "
                      "INSERT INTO agents (id, name, config, idx, created_at, updated_at) "
-                     "VALUES ($1, $2, $3, $4, " EFEPLAN_DBNOW ", " EFEPLAN_DBNOW ") RETURNING seq",
+                     "VALUES ($1, $2, $3, $4, (SELECT t FROM clock), (SELECT t FROM clock)) "
+                     "RETURNING seq, created_at",
                      {text(agent.id), bytes(agent.name), text(agent.config), num(agent.index)});
     if (r.i64(0, 0) > kMaxAgentSeq) {  // the transaction is rolled back
       throw PgFailure{"the store has numbered " + std::to_string(kMaxAgentSeq) + " agents", "",
                       false};
     }
+    // One time for the agent and its first step (clock_timestamp() moves
+    // between calls).
     run(c,
         "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
-        "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ")",
+        "VALUES ($1, $2, $3, $4, $5, $6)",
         {num(r.i64(0, 0)), num(first.index), text(first.request_hash), bytes(first.response),
-         bytes(first.record)});
+         bytes(first.record), num(r.i64(0, 1))});
     return true;
   });
   if (stored) disk_full_ = false;
@@ -750,7 +755,7 @@ AgentWrite PgStore::record_agent_step(const std::string& id, int64_t expected_in
   return transact([&](PgConnection& c) {
     PgResult r = run(c,
                      "UPDATE agents SET idx = $1, updated_at = " EFEPLAN_DBNOW
-                     " WHERE id = $2 AND idx = $3 RETURNING seq",
+                     " WHERE id = $2 AND idx = $3 RETURNING seq, updated_at",
                      {num(step.index), text(id), num(expected_index)});
     if (r.rows() == 0) {
       return run(c, "SELECT 1 FROM agents WHERE id = $1", {text(id)}).rows() > 0
@@ -758,11 +763,13 @@ AgentWrite PgStore::record_agent_step(const std::string& id, int64_t expected_in
                  : AgentWrite::kGone;
     }
     const int64_t seq = r.i64(0, 0);
+    // The step's time is the agent's new updated_at, read back: a second
+    // clock_timestamp() could fall in the next millisecond.
     run(c,
         "INSERT INTO agent_steps (agent_seq, idx, request_hash, response, record, created_at) "
-        "VALUES ($1, $2, $3, $4, $5, " EFEPLAN_DBNOW ")",
+        "VALUES ($1, $2, $3, $4, $5, $6)",
         {num(seq), num(step.index), text(step.request_hash), bytes(step.response),
-         bytes(step.record)});
+         bytes(step.record), num(r.i64(0, 1))});
     if (max_steps > 0 && step.index >= max_steps) {  // else all its steps fit
       const int64_t first =
           run(c, "SELECT MIN(idx) FROM agent_steps WHERE agent_seq = $1", {num(seq)}).i64(0, 0);

@@ -451,6 +451,15 @@ TEST_P(StoreTest, AgentStepsAreConditionalOnTheIndexAndPruned) {
   Store& store = *store_;
   ASSERT_TRUE(store.create_agent(make_agent("a"), make_step(0), 0));
   EXPECT_EQ(store.count_agents(), 1);
+  {
+    // One time for the agent's creation, its last update and its first
+    // step: the store reads the clock once (the PostgreSQL store's
+    // clock_timestamp() moves between calls, even within a statement).
+    auto fresh = store.get_agent("a");
+    ASSERT_TRUE(fresh);
+    EXPECT_EQ(fresh->updated_ms, fresh->created_ms);
+    EXPECT_EQ(fresh->last.created_ms, fresh->created_ms);
+  }
   EXPECT_EQ(store.record_agent_step("a", 0, make_step(1), 3), AgentWrite::kStored);
   // A writer that read index 0 too loses: nothing is written.
   EXPECT_EQ(store.record_agent_step("a", 0, make_step(1, "b"), 3), AgentWrite::kConflict);
