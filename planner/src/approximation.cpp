@@ -153,7 +153,13 @@ Status observation_moments(const Sensor& sensor, const ObsMat& R, Approximation 
   Status st;
   const ApproximationRule* rule = rule_of(approx, st);
   if (rule == nullptr) return st;
-  st = rule->moments(sensor, R, ut, z, ctx, gradient, out);
+  return observation_moments(sensor, R, *rule, ut, z, ctx, gradient, out);
+}
+
+Status observation_moments(const Sensor& sensor, const ObsMat& R, const ApproximationRule& rule,
+                           const UtParams& ut, const ReadVec& z, const CovarianceContext& ctx,
+                           bool gradient, ObsMoments& out) {
+  Status st = rule.moments(sensor, R, ut, z, ctx, gradient, out);
   if (!st.ok()) return st;
   if (!out.mu.allFinite() || !out.Sigma.allFinite() || !out.C.allFinite()) {
     return Status::Error(Code::kNonFinite, "observation moments are not finite");

@@ -99,6 +99,7 @@ StepCost::StepCost(const Model& model, const Goal& goal, const Objective& object
   status_ = objective_.validate(model_);
   if (!status_.ok()) return;
   if (objective_.kind == Objective::Kind::kMpc) return;
+  rule_ = objective_.approximation.type()->rule;  // validate() checked both
   if (goal.mean.size() != dy_ || goal.cov.rows() != dy_ || goal.cov.cols() != dy_) {
     status_ = Status::Error(Code::kInvalidArgument,
                             "goal prior does not match the observation dimension");
@@ -137,6 +138,40 @@ double StepCost::control_gradient_scale() const {
   return objective_.kind == Objective::Kind::kMpc ? 2.0 * eta : eta;
 }
 
+namespace {
+
+// The small matrix-vector products of the EFE's forward and adjoint passes
+// (D_x, D_u <= 12), as plain loops: Eigen's general kernels cost several
+// times the arithmetic at these sizes. Each sums in the order of the Eigen
+// kernel it replaces (SSE2, two lanes for a transposed product), so plans
+// are the same bit for bit.
+
+// out = A x, with out(i) = sum_j A(i, j) x(j) in the order of j.
+template <typename Mat, typename Vec>
+double row_times(const Mat& A, Eigen::Index i, const Vec& x) {
+  double s = 0.0;
+  for (Eigen::Index j = 0; j < x.size(); ++j) s += A(i, j) * x(j);
+  return s;
+}
+
+// A(:, j)^T x: two running sums over the even and the odd entries of
+// each pair, added, then the odd entry left over.
+template <typename Mat, typename Vec>
+double col_dot(const Mat& A, Eigen::Index j, const Vec& x) {
+  const Eigen::Index n = x.size();
+  double s0 = 0.0, s1 = 0.0;
+  Eigen::Index k = 0;
+  for (; k + 2 <= n; k += 2) {
+    s0 += A(k, j) * x(k);
+    s1 += A(k + 1, j) * x(k + 1);
+  }
+  double s = s0 + s1;
+  for (; k < n; ++k) s += A(k, j) * x(k);
+  return s;
+}
+
+}  // namespace
+
 Status StepCost::terms(const StateVec& m, const CovarianceContext& ctx, double& risk,
                        double& amb, StateVec* grad_m, ObsMoments& mom) const {
   if (!status_.ok()) return status_;
@@ -152,65 +187,77 @@ Status StepCost::terms(const StateVec& m, const CovarianceContext& ctx, double& 
   }
   ReadVec z;
   model_.sensor.gather(m, z);
-  Status st = observation_moments(model_.sensor, model_.R, objective_.approximation,
-                                  objective_.ut, z, ctx, gradient, mom);
+  Status st =
+      observation_moments(model_.sensor, model_.R, *rule_, objective_.ut, z, ctx, gradient, mom);
   if (!st.ok()) return st;
-  Eigen::LLT<ObsMat> lsig(dy_);
-  if (!checked_llt(mom.Sigma, lsig)) {
+  // Two outputs (one range and bearing station, the common case) take
+  // fixed 2 x 2 matrices, which Eigen unrolls; the arithmetic is the same.
+  if (dy_ == 2) return efe_terms<Mat2>(mom, risk, amb, grad_m);
+  return efe_terms<ObsMat>(mom, risk, amb, grad_m);
+}
+
+template <typename OM>
+Status StepCost::efe_terms(const ObsMoments& mom, double& risk, double& amb,
+                           StateVec* grad_m) const {
+  using OV = Eigen::Matrix<double, OM::RowsAtCompileTime, 1, 0, OM::MaxRowsAtCompileTime, 1>;
+  const OM Sigma = mom.Sigma;
+  const OM P = goal_prec_;
+  Eigen::LLT<OM> lsig(dy_);
+  if (!checked_llt(Sigma, lsig)) {
     return Status::Error(Code::kNotPositiveDefinite,
                          "predicted observation covariance is not positive definite");
   }
-  ObsVec e = mom.mu - goal_.mean;
+  OV e = mom.mu - goal_.mean;
   if (risk_angles_ != 0U) {
     for (int i = 0; i < dy_; ++i) {
       if ((risk_angles_ >> i) & 1U) e(i) = wrap_angle(e(i));
     }
   }
-  ObsVec ge = goal_prec_ * e;
+  OV ge = P * e;
   // Eq. (risk): (1/2)(ln|S*|/|Sigma| - D_y + tr(S*^-1 Sigma) + e^T S*^-1 e)
-  risk = 0.5 * (goal_logdet_ - logdet_from_llt(lsig) - dy_ +
-                goal_prec_.cwiseProduct(mom.Sigma).sum() + e.dot(ge));
+  risk =
+      0.5 * (goal_logdet_ - logdet_from_llt(lsig) - dy_ + P.cwiseProduct(Sigma).sum() + e.dot(ge));
   amb = 0.0;
-  Eigen::LLT<ObsMat> lc(dy_);
+  Eigen::LLT<OM> lc(dy_);
   if (objective_.ambiguity) {
-    if (!checked_llt(mom.C, lc)) {
+    const OM C = mom.C;
+    if (!checked_llt(C, lc)) {
       return Status::Error(Code::kNotPositiveDefinite,
                            "conditional observation covariance is not positive definite");
     }
     // Lemma 1: (D_y/2) ln(2 pi e) + (1/2) ln|Sigma - Gamma^T S^-1 Gamma|
     amb = 0.5 * dy_ * (kLog2Pi + 1.0) + 0.5 * logdet_from_llt(lc);
   }
-  if (gradient) {
-    // A wrapped difference of exactly pi is a tie: the risk has a kink there
-    // and both directions around the station are equally good. The gradient
-    // then takes the symmetric (minimum-norm) subgradient, the average of the
-    // one-sided ones, which is S*^-1 e with that component of e set to 0, so
-    // the branch-cut convention of (-pi, pi] does not pick a side.
-    if (risk_angles_ != 0U) {
-      ObsVec et = e;
-      bool tie = false;
-      for (int i = 0; i < dy_; ++i) {
-        if (((risk_angles_ >> i) & 1U) && std::abs(e(i)) == kPi) {
-          et(i) = 0.0;
-          tie = true;
-        }
+  if (grad_m == nullptr) return Status::Ok();
+  // A wrapped difference of exactly pi is a tie: the risk has a kink there
+  // and both directions around the station are equally good. The gradient
+  // then takes the symmetric (minimum-norm) subgradient, the average of the
+  // one-sided ones, which is S*^-1 e with that component of e set to 0, so
+  // the branch-cut convention of (-pi, pi] does not pick a side.
+  if (risk_angles_ != 0U) {
+    OV et = e;
+    bool tie = false;
+    for (int i = 0; i < dy_; ++i) {
+      if (((risk_angles_ >> i) & 1U) && std::abs(e(i)) == kPi) {
+        et(i) = 0.0;
+        tie = true;
       }
-      if (tie) ge = goal_prec_ * et;
     }
-    // d risk = tr(W dSigma) + (S*^-1 e)^T dmu,  W = (S*^-1 - Sigma^-1) / 2
-    // d ambiguity = (1/2) tr(C^-1 dC)
-    ObsMat Sinv;
-    inverse_from_llt(lsig, Sinv);
-    const ObsMat W = 0.5 * (goal_prec_ - Sinv);
-    ObsMat Cinv;
-    if (objective_.ambiguity) inverse_from_llt(lc, Cinv);
-    grad_m->setZero(dx_);
-    for (int k = 0; k < model_.sensor.num_reads(); ++k) {
-      const auto sk = static_cast<size_t>(k);
-      double g = W.cwiseProduct(mom.dSigma[sk]).sum() + ge.dot(mom.dmu[sk]);
-      if (objective_.ambiguity) g += 0.5 * Cinv.cwiseProduct(mom.dC[sk]).sum();
-      (*grad_m)(model_.sensor.read_index(k)) += g;
-    }
+    if (tie) ge = P * et;
+  }
+  // d risk = tr(W dSigma) + (S*^-1 e)^T dmu,  W = (S*^-1 - Sigma^-1) / 2
+  // d ambiguity = (1/2) tr(C^-1 dC)
+  OM Sinv;
+  inverse_from_llt(lsig, Sinv);
+  const OM W = 0.5 * (P - Sinv);
+  OM Cinv;
+  if (objective_.ambiguity) inverse_from_llt(lc, Cinv);
+  grad_m->setZero(dx_);
+  for (int k = 0; k < model_.sensor.num_reads(); ++k) {
+    const auto sk = static_cast<size_t>(k);
+    double g = W.cwiseProduct(OM(mom.dSigma[sk])).sum() + ge.dot(OV(mom.dmu[sk]));
+    if (objective_.ambiguity) g += 0.5 * Cinv.cwiseProduct(OM(mom.dC[sk])).sum();
+    (*grad_m)(model_.sensor.read_index(k)) += g;
   }
   return Status::Ok();
 }
@@ -265,7 +312,10 @@ Status EfeEvaluator::evaluate(const double* u, double* grad, double& total) {
   for (int t = 0; t < horizon_; ++t) {
     const auto st_ = static_cast<size_t>(t);
     const Eigen::Map<const Eigen::VectorXd> ut(u + static_cast<ptrdiff_t>(t) * du_, du_);
-    m = dyn_.A * m + dyn_.B * ut;
+    // m = A m + B u_t
+    StateVec next(dx_);
+    for (int i = 0; i < dx_; ++i) next(i) = row_times(dyn_.A, i, m) + row_times(dyn_.B, i, ut);
+    m = next;
     double risk = 0, amb = 0;
     Status st = cost_.terms(m, ctx_[st_], risk, amb, grad != nullptr ? &gm_[st_] : nullptr, mom_);
     if (!st.ok()) {
@@ -279,11 +329,14 @@ Status EfeEvaluator::evaluate(const double* u, double* grad, double& total) {
     // Adjoint: lambda_t = dJ_t/dm_t + A^T lambda_{t+1}, dEFE/du_t = B^T lambda_t + d control/du_t
     StateVec lambda = StateVec::Zero(dx_);
     const double cscale = cost_.control_gradient_scale();
+    StateVec next(dx_);
     for (int t = horizon_ - 1; t >= 0; --t) {
-      lambda = gm_[static_cast<size_t>(t)] + dyn_.A.transpose() * lambda;
+      const StateVec& g = gm_[static_cast<size_t>(t)];
+      for (int i = 0; i < dx_; ++i) next(i) = g(i) + col_dot(dyn_.A, i, lambda);
+      lambda = next;
       Eigen::Map<Eigen::VectorXd> gt(grad + static_cast<ptrdiff_t>(t) * du_, du_);
       const Eigen::Map<const Eigen::VectorXd> ut(u + static_cast<ptrdiff_t>(t) * du_, du_);
-      gt = dyn_.B.transpose() * lambda + cscale * ut;
+      for (int j = 0; j < du_; ++j) gt(j) = col_dot(dyn_.B, j, lambda) + cscale * ut(j);
       if (!gt.allFinite()) return Status::Error(Code::kNonFinite, "EFE gradient is not finite");
     }
   }

@@ -168,6 +168,11 @@ Status make_covariance_context(const Sensor& sensor, const StateMat& S, Approxim
 Status observation_moments(const Sensor& sensor, const ObsMat& R, Approximation approx,
                            const UtParams& ut, const ReadVec& z, const CovarianceContext& ctx,
                            bool gradient, ObsMoments& out);
+// The same with the approximation's rule already looked up (a plan
+// evaluates one approximation thousands of times).
+Status observation_moments(const Sensor& sensor, const ObsMat& R, const ApproximationRule& rule,
+                           const UtParams& ut, const ReadVec& z, const CovarianceContext& ctx,
+                           bool gradient, ObsMoments& out);
 
 // The full joint (mu, Sigma, Gamma, C) at N(m, S).
 Status approximate(const Sensor& sensor, const ObsMat& R, const StateVec& m, const StateMat& S,

@@ -95,11 +95,16 @@ class StepCost {
   [[nodiscard]] double control_gradient_scale() const;
 
  private:
+  // The EFE terms from the moments, with D_y x D_y matrices of type OM.
+  template <typename OM>
+  Status efe_terms(const ObsMoments& mom, double& risk, double& amb, StateVec* grad_m) const;
+
   Status status_;
   Model model_;
   Objective objective_;
   Goal goal_;
   int dx_ = 0, dy_ = 0, du_ = 0;
+  const ApproximationRule* rule_ = nullptr;  // the objective's approximation
   ObsMat goal_prec_;
   double goal_logdet_ = 0;
   double control_const_ = 0;  // (D_u/2) ln(2 pi / eta)

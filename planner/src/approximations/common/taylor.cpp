@@ -4,73 +4,84 @@ namespace efeplan::approximations {
 
 namespace {
 
-// The moments with read-component matrices of type RM: fixed 2 x 2 for the
-// planar sensors (the common case, where Eigen unrolls everything) or
-// ReadMat for any other number of read components.
-template <typename RM>
+// The moments with read-component matrices of type RM and observation
+// matrices of type OM (observations x reads: ORM): fixed 2 x 2 for one
+// planar range-and-bearing station (the common case, where Eigen unrolls
+// everything), fixed 2 x 2 reads for any other planar sensor, and the
+// fixed-maximum types for any other number of read components.
+template <typename RM, typename OM, typename ORM>
 void taylor_core(const Sensor& sensor, const ObsMat& R, bool second, const SensorDerivatives& d,
                  const ReadMat& Sss_in, bool gradient, ObsMoments& out) {
+  using OV = Eigen::Matrix<double, OM::RowsAtCompileTime, 1, 0, OM::MaxRowsAtCompileTime, 1>;
   const int dy = sensor.dim();
   const int ns = sensor.num_reads();
   const RM Sss = Sss_in;
-  const ObsReadMat JS = d.J * Sss_in;  // D_y x n_s
-  out.mu = d.y;
-  out.C = R;
+  const ORM J = d.J;
+  const ORM JS = J * Sss;  // D_y x n_s
+  OV mu = d.y;
+  OM C = R;
+  std::array<OM, kMaxRead> dC;
   if (second) {
     // Eq. (taylor2): mu_i = g_i + (1/2) tr(H_i S), C_ij = R_ij + (1/2) tr(H_i S H_j S)
     std::array<RM, kMaxObs> M;
     for (int i = 0; i < dy; ++i) {
       const auto si = static_cast<size_t>(i);
       M[si] = RM(d.H[si]) * Sss;
-      out.mu(i) += 0.5 * M[si].trace();
+      mu(i) += 0.5 * M[si].trace();
     }
     for (int i = 0; i < dy; ++i) {
       for (int j = 0; j <= i; ++j) {
         const auto si = static_cast<size_t>(i), sj = static_cast<size_t>(j);
         const double v = 0.5 * (M[si].cwiseProduct(M[sj].transpose())).sum();
-        out.C(i, j) += v;
-        if (j != i) out.C(j, i) += v;
+        C(i, j) += v;
+        if (j != i) C(j, i) += v;
       }
     }
     if (gradient) {
       for (int k = 0; k < ns; ++k) {
         const auto sk = static_cast<size_t>(k);
         std::array<RM, kMaxObs> N;
-        out.dmu[sk] = d.J.col(k);
+        OV dmu = J.col(k);
         for (int i = 0; i < dy; ++i) {
           const auto si = static_cast<size_t>(i);
           N[si] = RM(d.T[si][sk]) * Sss;
-          out.dmu[sk](i) += 0.5 * N[si].trace();
+          dmu(i) += 0.5 * N[si].trace();
         }
-        ObsMat& dC = out.dC[sk];
-        dC.resize(dy, dy);
+        out.dmu[sk] = dmu;
+        OM& dCk = dC[sk];
+        dCk.resize(dy, dy);
         for (int i = 0; i < dy; ++i) {
           for (int j = 0; j <= i; ++j) {
             const auto si = static_cast<size_t>(i), sj = static_cast<size_t>(j);
             const double v = 0.5 * ((N[si].cwiseProduct(M[sj].transpose())).sum() +
                                     (N[sj].cwiseProduct(M[si].transpose())).sum());
-            dC(i, j) = v;
-            dC(j, i) = v;
+            dCk(i, j) = v;
+            dCk(j, i) = v;
           }
         }
+        out.dC[sk] = dCk;
       }
     }
   } else if (gradient) {
     for (int k = 0; k < ns; ++k) {
-      out.dmu[static_cast<size_t>(k)] = d.J.col(k);
-      out.dC[static_cast<size_t>(k)] = ObsMat::Zero(dy, dy);
+      const auto sk = static_cast<size_t>(k);
+      out.dmu[sk] = J.col(k);
+      dC[sk] = OM::Zero(dy, dy);
+      out.dC[sk] = dC[sk];
     }
   }
-  out.Sigma = JS * d.J.transpose() + out.C;
+  out.Sigma = JS * J.transpose() + C;
+  out.C = C;
   if (gradient) {
     // dJ/dz_k: row i is H_i(:, k)^T.
-    ObsReadMat dJ(dy, ns);
+    ORM dJ(dy, ns);
     for (int k = 0; k < ns; ++k) {
       for (int i = 0; i < dy; ++i) dJ.row(i) = d.H[static_cast<size_t>(i)].col(k).transpose();
-      const ObsMat t = dJ * JS.transpose();
-      out.dSigma[static_cast<size_t>(k)] = t + t.transpose() + out.dC[static_cast<size_t>(k)];
+      const OM t = dJ * JS.transpose();
+      out.dSigma[static_cast<size_t>(k)] = t + t.transpose() + dC[static_cast<size_t>(k)];
     }
   }
+  out.mu = mu;
   wrap_angle_outputs(sensor, out.mu);
 }
 
@@ -82,10 +93,12 @@ Status taylor_moments(const Sensor& sensor, const ObsMat& R, bool second, const 
   const int order = (second ? 2 : 1) + (gradient ? 1 : 0);
   Status st = sensor.evaluate(z, order, d);
   if (!st.ok()) return st;
-  if (sensor.num_reads() == 2) {
-    taylor_core<Mat2>(sensor, R, second, d, Sss, gradient, out);
+  if (sensor.num_reads() == 2 && sensor.dim() == 2) {
+    taylor_core<Mat2, Mat2, Mat2>(sensor, R, second, d, Sss, gradient, out);
+  } else if (sensor.num_reads() == 2) {
+    taylor_core<Mat2, ObsMat, ObsReadMat>(sensor, R, second, d, Sss, gradient, out);
   } else {
-    taylor_core<ReadMat>(sensor, R, second, d, Sss, gradient, out);
+    taylor_core<ReadMat, ObsMat, ObsReadMat>(sensor, R, second, d, Sss, gradient, out);
   }
   return Status::Ok();
 }
