@@ -146,7 +146,7 @@ namespace {
 // kernel it replaces (SSE2, two lanes for a transposed product), so plans
 // are the same bit for bit.
 
-// out = A x, with out(i) = sum_j A(i, j) x(j) in the order of j.
+// Row i of A x: sum_j A(i, j) x(j), added in the order of j.
 template <typename Mat, typename Vec>
 double row_times(const Mat& A, Eigen::Index i, const Vec& x) {
   double s = 0.0;
@@ -154,8 +154,8 @@ double row_times(const Mat& A, Eigen::Index i, const Vec& x) {
   return s;
 }
 
-// A(:, j)^T x: two running sums over the even and the odd entries of
-// each pair, added, then the odd entry left over.
+// Entry j of A^T x, A(:, j)^T x: one running sum over the even k and one
+// over the odd, added, then the last k when the length is odd.
 template <typename Mat, typename Vec>
 double col_dot(const Mat& A, Eigen::Index j, const Vec& x) {
   const Eigen::Index n = x.size();
