@@ -138,40 +138,6 @@ double StepCost::control_gradient_scale() const {
   return objective_.kind == Objective::Kind::kMpc ? 2.0 * eta : eta;
 }
 
-namespace {
-
-// The small matrix-vector products of the EFE's forward and adjoint passes
-// (D_x, D_u <= 12), as plain loops: Eigen's general kernels cost several
-// times the arithmetic at these sizes. Each sums in the order of the Eigen
-// kernel it replaces (SSE2, two lanes for a transposed product), so plans
-// are the same bit for bit.
-
-// Row i of A x: sum_j A(i, j) x(j), added in the order of j.
-template <typename Mat, typename Vec>
-double row_times(const Mat& A, Eigen::Index i, const Vec& x) {
-  double s = 0.0;
-  for (Eigen::Index j = 0; j < x.size(); ++j) s += A(i, j) * x(j);
-  return s;
-}
-
-// Entry j of A^T x, A(:, j)^T x: one running sum over the even k and one
-// over the odd, added, then the last k when the length is odd.
-template <typename Mat, typename Vec>
-double col_dot(const Mat& A, Eigen::Index j, const Vec& x) {
-  const Eigen::Index n = x.size();
-  double s0 = 0.0, s1 = 0.0;
-  Eigen::Index k = 0;
-  for (; k + 2 <= n; k += 2) {
-    s0 += A(k, j) * x(k);
-    s1 += A(k + 1, j) * x(k + 1);
-  }
-  double s = s0 + s1;
-  for (; k < n; ++k) s += A(k, j) * x(k);
-  return s;
-}
-
-}  // namespace
-
 Status StepCost::terms(const StateVec& m, const CovarianceContext& ctx, double& risk,
                        double& amb, StateVec* grad_m, ObsMoments& mom) const {
   if (!status_.ok()) return status_;
@@ -312,10 +278,7 @@ Status EfeEvaluator::evaluate(const double* u, double* grad, double& total) {
   for (int t = 0; t < horizon_; ++t) {
     const auto st_ = static_cast<size_t>(t);
     const Eigen::Map<const Eigen::VectorXd> ut(u + static_cast<ptrdiff_t>(t) * du_, du_);
-    // m = A m + B u_t
-    StateVec next(dx_);
-    for (int i = 0; i < dx_; ++i) next(i) = row_times(dyn_.A, i, m) + row_times(dyn_.B, i, ut);
-    m = next;
+    m = dyn_.mean_step(m, ut.data());
     double risk = 0, amb = 0;
     Status st = cost_.terms(m, ctx_[st_], risk, amb, grad != nullptr ? &gm_[st_] : nullptr, mom_);
     if (!st.ok()) {
@@ -329,14 +292,11 @@ Status EfeEvaluator::evaluate(const double* u, double* grad, double& total) {
     // Adjoint: lambda_t = dJ_t/dm_t + A^T lambda_{t+1}, dEFE/du_t = B^T lambda_t + d control/du_t
     StateVec lambda = StateVec::Zero(dx_);
     const double cscale = cost_.control_gradient_scale();
-    StateVec next(dx_);
     for (int t = horizon_ - 1; t >= 0; --t) {
-      const StateVec& g = gm_[static_cast<size_t>(t)];
-      for (int i = 0; i < dx_; ++i) next(i) = g(i) + col_dot(dyn_.A, i, lambda);
-      lambda = next;
+      lambda = gm_[static_cast<size_t>(t)] + dyn_.a_transpose_times(lambda);
       Eigen::Map<Eigen::VectorXd> gt(grad + static_cast<ptrdiff_t>(t) * du_, du_);
       const Eigen::Map<const Eigen::VectorXd> ut(u + static_cast<ptrdiff_t>(t) * du_, du_);
-      for (int j = 0; j < du_; ++j) gt(j) = col_dot(dyn_.B, j, lambda) + cscale * ut(j);
+      gt = dyn_.b_transpose_times(lambda) + cscale * ut;
       if (!gt.allFinite()) return Status::Error(Code::kNonFinite, "EFE gradient is not finite");
     }
   }
@@ -350,7 +310,7 @@ Status EfeEvaluator::breakdown(const double* u, EfeBreakdown& out) {
   StateVec m = belief_.mean;
   for (int t = 0; t < horizon_; ++t) {
     const Eigen::Map<const Eigen::VectorXd> ut(u + static_cast<ptrdiff_t>(t) * du_, du_);
-    m = dyn_.A * m + dyn_.B * ut;
+    m = dyn_.mean_step(m, ut.data());
     StepBreakdown& sb = out.steps[static_cast<size_t>(t)];
     Status st = cost_.terms(m, ctx_[static_cast<size_t>(t)], sb.risk, sb.ambiguity, nullptr, mom_);
     if (!st.ok()) {
@@ -398,7 +358,7 @@ Status EfeEvaluator::predicted_means(const double* u, Eigen::MatrixXd& means) {
   StateVec m = belief_.mean;
   for (int t = 0; t < horizon_; ++t) {
     const Eigen::Map<const Eigen::VectorXd> ut(u + static_cast<ptrdiff_t>(t) * du_, du_);
-    m = dyn_.A * m + dyn_.B * ut;
+    m = dyn_.mean_step(m, ut.data());
     means.row(t) = m.transpose();
   }
   return Status::Ok();

@@ -18,7 +18,7 @@ Status predict(const LinearDynamics& dyn, const Gaussian& belief, const ControlV
   }
   if (!u.allFinite()) return Status::Error(Code::kNonFinite, "control is not finite");
   // Eq. (state-params): m_bar = A m + B u, S_bar = A S A^T + Q
-  predicted.mean = dyn.A * belief.mean + dyn.B * u;
+  predicted.mean = dyn.mean_step(belief.mean, u.data());
   predicted.cov = dyn.A * belief.cov * dyn.A.transpose() + dyn.Q;
   symmetrize(predicted.cov);
   if (!predicted.mean.allFinite() || !predicted.cov.allFinite()) {

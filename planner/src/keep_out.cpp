@@ -237,7 +237,7 @@ Status KeepOutEvaluator::evaluate(const double* u, double* g) {
   const int K = num_disks();
   for (int t = 0; t < horizon_; ++t) {
     for (int j = 0; j < du_; ++j) ut(j) = u[t * du_ + j];
-    m = dyn_.A * m + dyn_.B * ut;
+    m = dyn_.mean_step(m, ut.data());
     const Vec2 p(m(ko_.position[0]), m(ko_.position[1]));
     if (!p.allFinite()) return Status::Error(Code::kNonFinite, "predicted position not finite");
     pos_[static_cast<size_t>(t)] = p;
@@ -260,7 +260,7 @@ void KeepOutEvaluator::gradient(const double* w, double* grad_u) const {
   const int K = num_disks();
   StateVec lam = StateVec::Zero(dx_);
   for (int t = horizon_ - 1; t >= 0; --t) {
-    lam = (dyn_.A.transpose() * lam).eval();
+    lam = dyn_.a_transpose_times(lam);
     for (int k = 0; k < K; ++k) {
       const auto i = static_cast<size_t>(t * K + k);
       if (w[i] == 0.0) continue;
@@ -284,7 +284,7 @@ void KeepOutEvaluator::jacobian(double* jac) const {
       lam(ko_.position[0]) = grad_z_[i](0);
       lam(ko_.position[1]) = grad_z_[i](1);
       for (int s = t; s >= 0; --s) {
-        if (s < t) lam = (dyn_.A.transpose() * lam).eval();
+        if (s < t) lam = dyn_.a_transpose_times(lam);
         for (int j = 0; j < du_; ++j) row[s * du_ + j] = dyn_.B.col(j).dot(lam);
       }
     }
